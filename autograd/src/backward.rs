@@ -1,0 +1,579 @@
+//! Reverse sweep. All derivatives of the crate live in the one `match` below, each arm with
+//! its derivative as a comment. Gradient buffers come from the pool; the first contribution
+//! to a slot overwrites ("fresh"), later ones add, so there is no zero-fill and fan-out
+//! accumulates by construction.
+
+use crate::graph::{
+    BinaryOp, LeafKind, Node, Op, ReduceOp, UnaryOp, aux_slice, value_data, value_shape,
+};
+use crate::kernels::axis::for_each_lane;
+use crate::kernels::broadcast::{Side, binary_backward};
+use crate::kernels::elementwise::{acc1, acc2, acc3};
+use crate::kernels::matmul::{MatOperand, MatmulPlan, gemm};
+use crate::ops_support::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
+use crate::ops_support::{invert_perm, permute_copy};
+use crate::{Float, Grads, Graph, Shape, Tensor, Var, pool};
+
+/// Per-node gradient slots for one sweep.
+struct GradStore<T: Float> {
+    slots: Vec<Option<Tensor<T>>>,
+}
+
+impl<T: Float> GradStore<T> {
+    /// The gradient buffer of node `i` and whether it is fresh (stale contents: overwrite).
+    fn slot(&mut self, i: Var, shape: Shape) -> (&mut [T], bool) {
+        let s = &mut self.slots[i.0 as usize];
+        let fresh = s.is_none();
+        if fresh {
+            *s = Some(Tensor::from_vec(
+                shape,
+                pool::take_for_overwrite(shape.numel()),
+            ));
+        }
+        (s.as_mut().unwrap().data_mut(), fresh)
+    }
+    /// Like `slot`, but a fresh buffer is zeroed (for scatter-style contributions).
+    fn slot_zeroed(&mut self, i: Var, shape: Shape) -> &mut [T] {
+        let (d, fresh) = self.slot(i, shape);
+        if fresh {
+            d.fill(T::ZERO);
+        }
+        d
+    }
+    /// Hands over a whole gradient: moved in if the slot is empty, added otherwise.
+    fn give(&mut self, i: Var, g: Tensor<T>) {
+        match &mut self.slots[i.0 as usize] {
+            s @ None => *s = Some(g),
+            Some(acc) => acc
+                .data_mut()
+                .iter_mut()
+                .zip(g.data())
+                .for_each(|(a, &b)| *a += b),
+        }
+    }
+}
+
+impl<'a, T: Float> Graph<'a, T> {
+    /// Reverse-mode sweep from a one-element `loss`; consumes the graph, so every borrow of
+    /// parameters ends here and the optimiser may take `&mut model` right after.
+    #[track_caller]
+    pub fn backward(self, loss: Var) -> Grads<T> {
+        assert!(
+            self.is_recording(),
+            "backward: called on an inference graph (Graph::inference() records no tape)"
+        );
+        let sl = self.shape(loss);
+        assert!(
+            sl.numel() == 1,
+            "backward: loss must have exactly one element, got shape {sl}"
+        );
+        let n = loss.index() + 1;
+        let nodes = &self.nodes;
+        let aux = &self.aux;
+        let mut store = GradStore {
+            slots: (0..n).map(|_| None).collect(),
+        };
+        if nodes[loss.index()].requires_grad {
+            store.slots[loss.index()] = Some(Tensor::full(sl, T::ONE));
+        }
+        for i in (0..n).rev() {
+            let node = &nodes[i];
+            if !node.requires_grad || matches!(node.op, Op::Leaf(_)) {
+                continue;
+            }
+            let Some(dy) = store.slots[i].take() else {
+                continue;
+            };
+            backward_node(nodes, aux, i, node, &dy, &mut store);
+            // `dy` drops here and its buffer returns to the pool.
+        }
+        let mut grads = Grads::default();
+        for (i, node) in nodes.iter().enumerate().take(n) {
+            if let Op::Leaf(kind) = node.op
+                && node.requires_grad
+                && let Some(g) = store.slots[i].take()
+            {
+                match kind {
+                    LeafKind::Param(id) => grads.insert_param(id, g),
+                    LeafKind::Input => grads.insert_input(Var(i as u32), g),
+                    LeafKind::Constant => {}
+                }
+            }
+        }
+        grads
+    }
+}
+
+#[inline(always)]
+fn sign<T: Float>(x: T) -> T {
+    if x > T::ZERO {
+        T::ONE
+    } else if x < T::ZERO {
+        -T::ONE
+    } else {
+        T::ZERO
+    }
+}
+
+fn backward_node<T: Float>(
+    nodes: &[Node<'_, T>],
+    aux: &[u32],
+    i: usize,
+    node: &Node<'_, T>,
+    dy: &Tensor<T>,
+    store: &mut GradStore<T>,
+) {
+    let data = |v: Var| value_data(nodes, v.index());
+    let shape = |v: Var| value_shape(&nodes[v.index()]);
+    let need = |v: Var| nodes[v.index()].requires_grad;
+    let g = dy.data();
+    let y = value_data(nodes, i);
+    let sy = value_shape(node);
+
+    match node.op {
+        Op::Leaf(_) | Op::Detach => {}
+
+        Op::Reshape(x) => {
+            // same elements, new shape: the gradient is dy viewed with x's shape (moved, no copy)
+            let mut t = Tensor::from_vec(shape(x), pool::take_for_overwrite(g.len()));
+            t.data_mut().copy_from_slice(g);
+            store.give(x, t);
+        }
+
+        Op::Binary(op, a, b) => {
+            let (sa, sb) = (shape(a), shape(b));
+            let (ad, bd) = (data(a), data(b));
+            let half = T::HALF;
+            for (side, v, sv) in [(Side::Lhs, a, sa), (Side::Rhs, b, sb)] {
+                if !need(v) {
+                    continue;
+                }
+                let (dst, fresh) = store.slot(v, sv);
+                macro_rules! bw {
+                    ($f:expr) => {
+                        binary_backward(dst, fresh, side, g, ad, sa, bd, sb, sy, $f)
+                    };
+                }
+                match (op, side) {
+                    // d(a+b)/da = 1, d(a+b)/db = 1
+                    (BinaryOp::Add, _) => bw!(|g, _, _| g),
+                    // d(a−b)/da = 1, d(a−b)/db = −1
+                    (BinaryOp::Sub, Side::Lhs) => bw!(|g, _, _| g),
+                    (BinaryOp::Sub, Side::Rhs) => bw!(|g: T, _, _| -g),
+                    // d(ab)/da = b, d(ab)/db = a
+                    (BinaryOp::Mul, Side::Lhs) => bw!(|g, _, b| g * b),
+                    (BinaryOp::Mul, Side::Rhs) => bw!(|g, a, _| g * a),
+                    // d(a/b)/da = 1/b, d(a/b)/db = −a/b²
+                    (BinaryOp::Div, Side::Lhs) => bw!(|g, _, b| g / b),
+                    (BinaryOp::Div, Side::Rhs) => bw!(|g: T, a, b| -g * a / (b * b)),
+                    // min/max: 1 to the selected side, ½ to each at a tie
+                    (BinaryOp::Minimum, Side::Lhs) => bw!(|g, a: T, b: T| {
+                        if a < b {
+                            g
+                        } else if a == b {
+                            g * half
+                        } else {
+                            T::ZERO
+                        }
+                    }),
+                    (BinaryOp::Minimum, Side::Rhs) => bw!(|g, a: T, b: T| {
+                        if b < a {
+                            g
+                        } else if a == b {
+                            g * half
+                        } else {
+                            T::ZERO
+                        }
+                    }),
+                    (BinaryOp::Maximum, Side::Lhs) => bw!(|g, a: T, b: T| {
+                        if a > b {
+                            g
+                        } else if a == b {
+                            g * half
+                        } else {
+                            T::ZERO
+                        }
+                    }),
+                    (BinaryOp::Maximum, Side::Rhs) => bw!(|g, a: T, b: T| {
+                        if b > a {
+                            g
+                        } else if a == b {
+                            g * half
+                        } else {
+                            T::ZERO
+                        }
+                    }),
+                }
+            }
+        }
+
+        Op::Affine { x, scale } => {
+            // d(scale·x + shift)/dx = scale
+            let (dst, fresh) = store.slot(x, shape(x));
+            acc1(dst, fresh, g, |g| g * scale);
+        }
+
+        Op::Unary(op, x) => {
+            let xd = data(x);
+            let (dst, fresh) = store.slot(x, shape(x));
+            macro_rules! bw {
+                ($f:expr) => {
+                    acc3(dst, fresh, g, xd, y, $f)
+                };
+            }
+            match op {
+                // d e^x = e^x = y
+                UnaryOp::Exp => bw!(|g, _, y| g * y),
+                // d ln x = 1/x
+                UnaryOp::Log => bw!(|g, x, _| g / x),
+                // d √x = 1/(2√x) = 1/(2y)
+                UnaryOp::Sqrt => bw!(|g, _, y| g * T::HALF / y),
+                // d|x| = sign(x) (0 at 0)
+                UnaryOp::Abs => bw!(|g, x, _| g * sign(x)),
+                // d x² = 2x
+                UnaryOp::Square => bw!(|g, x, _| g * T::TWO * x),
+                // d tanh = 1 − y²
+                UnaryOp::Tanh => bw!(|g, _, y| g * (T::ONE - y * y)),
+                // d σ = σ(1 − σ)
+                UnaryOp::Sigmoid => bw!(|g, _, y| g * y * (T::ONE - y)),
+                // d relu = [x > 0]
+                UnaryOp::Relu => bw!(|g, x, _| if x > T::ZERO { g } else { T::ZERO }),
+                // d leaky = 1 for x > 0, slope otherwise
+                UnaryOp::LeakyRelu(s) => bw!(|g, x, _| if x > T::ZERO { g } else { g * s }),
+                // d elu = 1 for x > 0, α e^x = y + α otherwise
+                UnaryOp::Elu(al) => bw!(|g, x, y| if x > T::ZERO { g } else { g * (y + al) }),
+                // d log(1 + e^x) = σ(x)
+                UnaryOp::Softplus => bw!(|g, x, _| g * sigmoid(x)),
+                // y = ½x(1 + tanh u), u = c(x + kx³):
+                // dy/dx = ½(1 + tanh u) + ½x(1 − tanh² u)·c(1 + 3kx²)
+                UnaryOp::GeluTanh => {
+                    let (c, k) = (T::from_f64(GELU_C), T::from_f64(GELU_K));
+                    let three = T::from_f64(3.0);
+                    bw!(|g, x, _| {
+                        let t = (c * (x + k * x * x * x)).tanh();
+                        g * (T::HALF * (T::ONE + t)
+                            + T::HALF * x * (T::ONE - t * t) * c * (T::ONE + three * k * x * x))
+                    })
+                }
+                // y = xΦ(x): dy/dx = Φ(x) + xφ(x)
+                UnaryOp::GeluErf => {
+                    let (r, s) = (T::from_f64(FRAC_1_SQRT_2), T::from_f64(FRAC_1_SQRT_2PI));
+                    bw!(|g, x, _| {
+                        let cdf = T::HALF * (T::ONE + (x * r).erf());
+                        let pdf = s * (-T::HALF * x * x).exp();
+                        g * (cdf + x * pdf)
+                    })
+                }
+                // d clamp = 1 inside [lo, hi], 0 outside
+                UnaryOp::Clamp(lo, hi) => {
+                    bw!(|g, x, _| if x >= lo && x <= hi { g } else { T::ZERO })
+                }
+                // d x^p = p·x^(p−1)
+                UnaryOp::Powf(p) => bw!(|g, x, _| g * p * x.powf(p - T::ONE)),
+            }
+        }
+
+        Op::Reduce { x, kind, axis } => {
+            let sx = shape(x);
+            let (outer, len, inner) = match axis {
+                None => (1, sx.numel(), 1),
+                Some(a) => sx.split_at_axis(a as usize),
+            };
+            let xd = data(x);
+            match kind {
+                // d Σ/dx_l = 1; d mean/dx_l = 1/len: dy broadcast back along the axis
+                ReduceOp::Sum | ReduceOp::Mean => {
+                    let scale = if kind == ReduceOp::Mean {
+                        T::ONE / T::from_usize(len)
+                    } else {
+                        T::ONE
+                    };
+                    let (dst, fresh) = store.slot(x, sx);
+                    for o in 0..outer {
+                        let src = &g[o * inner..(o + 1) * inner];
+                        for l in 0..len {
+                            let d0 = (o * len + l) * inner;
+                            acc1(&mut dst[d0..d0 + inner], fresh, src, |v| v * scale);
+                        }
+                    }
+                }
+                // d max/dx_l = 1 at the first maximal element of the lane, 0 elsewhere
+                ReduceOp::Max | ReduceOp::Min => {
+                    let dst = store.slot_zeroed(x, sx);
+                    for_each_lane(outer, len, inner, |lane, base| {
+                        if let Some(l) = (0..len).find(|&l| xd[base + l * inner] == y[lane]) {
+                            dst[base + l * inner] += g[lane];
+                        }
+                    });
+                }
+            }
+        }
+
+        Op::Softmax { x, axis } | Op::LogSoftmax { x, axis } | Op::LogSumExp { x, axis } => {
+            let sx = shape(x);
+            let (outer, len, inner) = sx.split_at_axis(axis as usize);
+            let xd = data(x);
+            let (dst, fresh) = store.slot(x, sx);
+            let put = |dst: &mut [T], k: usize, v: T| {
+                if fresh { dst[k] = v } else { dst[k] += v }
+            };
+            for_each_lane(outer, len, inner, |lane, base| {
+                let at = |l: usize| base + l * inner;
+                match node.op {
+                    // dx = y ⊙ (dy − Σ dy·y)
+                    Op::Softmax { .. } => {
+                        let s = (0..len).fold(T::ZERO, |s, l| s + g[at(l)] * y[at(l)]);
+                        (0..len).for_each(|l| put(dst, at(l), y[at(l)] * (g[at(l)] - s)));
+                    }
+                    // dx = dy − softmax ⊙ Σ dy, softmax = e^y
+                    Op::LogSoftmax { .. } => {
+                        let s = (0..len).fold(T::ZERO, |s, l| s + g[at(l)]);
+                        (0..len).for_each(|l| put(dst, at(l), g[at(l)] - y[at(l)].exp() * s));
+                    }
+                    // dx_l = dy · e^{x_l − y} (softmax); a fully −inf lane gets 0
+                    _ => {
+                        let lse = y[lane];
+                        (0..len).for_each(|l| {
+                            let w = if lse == T::NEG_INFINITY {
+                                T::ZERO
+                            } else {
+                                (xd[at(l)] - lse).exp()
+                            };
+                            put(dst, at(l), g[lane] * w)
+                        });
+                    }
+                }
+            });
+        }
+
+        Op::MatMul { a, b, ta, tb } => {
+            // C = op(A)·op(B): dop(A) = dC·op(B)ᵀ, dop(B) = op(A)ᵀ·dC; transposes are views
+            let (sa, sb) = (shape(a), shape(b));
+            let p = MatmulPlan::new("matmul", sa, sb, ta, tb);
+            let (m, k, n) = (p.m, p.k, p.n);
+            let (ad, bd) = (data(a), data(b));
+            let a_dims = if ta { (k, m) } else { (m, k) };
+            let b_dims = if tb { (n, k) } else { (k, n) };
+            if need(a) {
+                let (dst, fresh) = store.slot(a, sa);
+                if fresh && p.batch == 0 {
+                    dst.fill(T::ZERO);
+                }
+                for bi in 0..p.batch {
+                    let (ao, bo, co) = p.offsets(bi);
+                    let accumulate = !fresh || (!p.a_batched && bi > 0);
+                    let da = &mut dst[ao..ao + m * k];
+                    let bm = opnd(&bd[bo..bo + k * n], b_dims, tb);
+                    let dc = &g[co..co + m * n];
+                    if !ta {
+                        // dA = dC·op(B)ᵀ
+                        let bt = MatOperand {
+                            transposed: !tb,
+                            ..bm
+                        };
+                        gemm(da, accumulate, opnd(dc, (m, n), false), bt, T::ONE);
+                    } else {
+                        // A stored as Aᵀ: d(Aᵀ)… = (dC·op(B)ᵀ)ᵀ = op(B)·dCᵀ
+                        gemm(da, accumulate, bm, opnd(dc, (m, n), true), T::ONE);
+                    }
+                }
+            }
+            if need(b) {
+                let (dst, fresh) = store.slot(b, sb);
+                if fresh && p.batch == 0 {
+                    dst.fill(T::ZERO);
+                }
+                for bi in 0..p.batch {
+                    let (ao, bo, co) = p.offsets(bi);
+                    let accumulate = !fresh || (!p.b_batched && bi > 0);
+                    let db = &mut dst[bo..bo + k * n];
+                    let am = opnd(&ad[ao..ao + m * k], a_dims, ta);
+                    let dc = &g[co..co + m * n];
+                    if !tb {
+                        // dB = op(A)ᵀ·dC
+                        let at = MatOperand {
+                            transposed: !ta,
+                            ..am
+                        };
+                        gemm(db, accumulate, at, opnd(dc, (m, n), false), T::ONE);
+                    } else {
+                        // B stored as Bᵀ: (op(A)ᵀ·dC)ᵀ = dCᵀ·op(A)
+                        gemm(db, accumulate, opnd(dc, (m, n), true), am, T::ONE);
+                    }
+                }
+            }
+        }
+
+        Op::Linear { x, w, b } => {
+            // Y = X·W + b: dX = dY·Wᵀ, dW = Xᵀ·dY, db = Σ_rows dY
+            let (sx, sw) = (shape(x), shape(w));
+            let (d_in, d_out) = (sw.dim(0), sw.dim(1));
+            let rows = sx.numel() / d_in.max(1);
+            if need(x) {
+                let (dst, fresh) = store.slot(x, sx);
+                let wt = MatOperand::new(data(w), d_in, d_out, true);
+                gemm(
+                    dst,
+                    !fresh,
+                    MatOperand::new(g, rows, d_out, false),
+                    wt,
+                    T::ONE,
+                );
+            }
+            if need(w) {
+                let (dst, fresh) = store.slot(w, sw);
+                let xt = MatOperand::new(data(x), rows, d_in, true);
+                gemm(
+                    dst,
+                    !fresh,
+                    xt,
+                    MatOperand::new(g, rows, d_out, false),
+                    T::ONE,
+                );
+            }
+            if let Some(b) = b
+                && need(b)
+            {
+                let dst = store.slot_zeroed(b, shape(b));
+                for row in g.chunks_exact(d_out.max(1)) {
+                    acc1(dst, false, row, |v| v);
+                }
+            }
+        }
+
+        Op::Permute { x, perm } => {
+            // a permutation's adjoint is the inverse permutation
+            let (dst, fresh) = store.slot(x, shape(x));
+            permute_copy(g, sy, invert_perm(perm), dst, !fresh);
+        }
+
+        Op::Concat { inputs, axis } => {
+            // each input receives its own block of dy
+            let (outer, total, inner) = sy.split_at_axis(axis as usize);
+            let mut offset = 0;
+            for &vi in aux_slice(aux, inputs) {
+                let v = Var(vi);
+                let sv = shape(v);
+                let len = sv.dim(axis as usize);
+                if need(v) {
+                    let (dst, fresh) = store.slot(v, sv);
+                    for o in 0..outer {
+                        let s0 = (o * total + offset) * inner;
+                        let d = &mut dst[o * len * inner..(o + 1) * len * inner];
+                        acc1(d, fresh, &g[s0..s0 + len * inner], |v| v);
+                    }
+                }
+                offset += len;
+            }
+        }
+
+        Op::Narrow { x, axis, start } => {
+            // dy lands in the window, zeros elsewhere
+            let sx = shape(x);
+            let (outer, full, inner) = sx.split_at_axis(axis as usize);
+            let len = sy.dim(axis as usize);
+            let dst = store.slot_zeroed(x, sx);
+            for o in 0..outer {
+                let d0 = (o * full + start as usize) * inner;
+                let src = &g[o * len * inner..(o + 1) * len * inner];
+                acc1(&mut dst[d0..d0 + len * inner], false, src, |v| v);
+            }
+        }
+
+        Op::Gather { x, axis, idx } => {
+            // scatter-add: dx[o, idx[o,j,i], i] += dy[o, j, i]
+            let sx = shape(x);
+            let (outer, len, inner) = sx.split_at_axis(axis as usize);
+            let m = sy.dim(axis as usize);
+            let idx = aux_slice(aux, idx);
+            let dst = store.slot_zeroed(x, sx);
+            for o in 0..outer {
+                for j in 0..m {
+                    for ii in 0..inner {
+                        let k = (o * m + j) * inner + ii;
+                        dst[(o * len + idx[k] as usize) * inner + ii] += g[k];
+                    }
+                }
+            }
+        }
+
+        Op::IndexSelect { x, axis, idx } => {
+            // scatter-add of whole slices: dx[o, idx[j], :] += dy[o, j, :]
+            let sx = shape(x);
+            let (outer, len, inner) = sx.split_at_axis(axis as usize);
+            let idx = aux_slice(aux, idx);
+            let m = idx.len();
+            let dst = store.slot_zeroed(x, sx);
+            for o in 0..outer {
+                for (j, &r) in idx.iter().enumerate() {
+                    let d0 = (o * len + r as usize) * inner;
+                    let s0 = (o * m + j) * inner;
+                    acc1(&mut dst[d0..d0 + inner], false, &g[s0..s0 + inner], |v| v);
+                }
+            }
+        }
+
+        Op::Where { mask, a, b } => {
+            // d/da = [mask], d/db = [!mask]
+            let mask = aux_slice(aux, mask);
+            for (v, keep) in [(a, 1u32), (b, 0u32)] {
+                if need(v) {
+                    let (dst, fresh) = store.slot(v, shape(v));
+                    masked_acc(dst, fresh, g, mask, keep);
+                }
+            }
+        }
+
+        Op::MaskedFill { x, mask } => {
+            // filled positions are constants: d/dx = [!mask]
+            let mask = aux_slice(aux, mask);
+            let (dst, fresh) = store.slot(x, shape(x));
+            masked_acc(dst, fresh, g, mask, 0);
+        }
+
+        Op::Mse { pred, target } => {
+            // L = (1/N) Σ (p − t)²: dL/dp = 2(p − t)/N, dL/dt = −2(p − t)/N
+            let (pd, td) = (data(pred), data(target));
+            let scale = T::TWO * g[0] / T::from_usize(pd.len().max(1));
+            if need(pred) {
+                let (dst, fresh) = store.slot(pred, shape(pred));
+                acc2(dst, fresh, pd, td, |p, t| scale * (p - t));
+            }
+            if need(target) {
+                let (dst, fresh) = store.slot(target, shape(target));
+                acc2(dst, fresh, pd, td, |p, t| scale * (t - p));
+            }
+        }
+
+        Op::Huber {
+            pred,
+            target,
+            delta,
+        } => {
+            // dL/dp = clip(p − t, −δ, δ)/N, dL/dt = −dL/dp
+            let (pd, td) = (data(pred), data(target));
+            let scale = g[0] / T::from_usize(pd.len().max(1));
+            let clip = move |d: T| d.maxf(-delta).minf(delta);
+            if need(pred) {
+                let (dst, fresh) = store.slot(pred, shape(pred));
+                acc2(dst, fresh, pd, td, |p, t| scale * clip(p - t));
+            }
+            if need(target) {
+                let (dst, fresh) = store.slot(target, shape(target));
+                acc2(dst, fresh, pd, td, |p, t| scale * clip(t - p));
+            }
+        }
+    }
+}
+
+fn opnd<T: Float>(d: &[T], dims: (usize, usize), t: bool) -> MatOperand<'_, T> {
+    MatOperand::new(d, dims.0, dims.1, t)
+}
+
+/// `dst (=|+=) g` where `mask == keep`, 0 elsewhere.
+fn masked_acc<T: Float>(dst: &mut [T], fresh: bool, g: &[T], mask: &[u32], keep: u32) {
+    for ((d, &g), &m) in dst.iter_mut().zip(g).zip(mask) {
+        let v = if m == keep { g } else { T::ZERO };
+        if fresh { *d = v } else { *d += v }
+    }
+}

@@ -1,0 +1,147 @@
+//! The element type: a small sealed trait over `f32` (training) and `f64` (gradient checks).
+
+use std::cell::RefCell;
+use std::fmt::{Debug, Display};
+use std::ops::Neg;
+use std::thread::LocalKey;
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::pool::Pool;
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
+/// Scalar math the kernels need, on top of faer's `RealField` (the bound faer's `matmul` wants).
+/// Only `f32` and `f64` implement it.
+pub trait Float:
+    faer::traits::RealField
+    + Copy
+    + Send
+    + Sync
+    + Debug
+    + Display
+    + Default
+    + PartialOrd
+    + Neg<Output = Self>
+    + Serialize
+    + DeserializeOwned
+    + sealed::Sealed
+    + 'static
+{
+    const ZERO: Self;
+    const ONE: Self;
+    const TWO: Self;
+    const HALF: Self;
+    const INFINITY: Self;
+    const NEG_INFINITY: Self;
+    /// Machine epsilon.
+    const EPSILON: Self;
+    /// "f32" or "f64", for file headers and messages.
+    const NAME: &'static str;
+
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+    fn from_usize(v: usize) -> Self {
+        Self::from_f64(v as f64)
+    }
+    fn exp(self) -> Self;
+    fn ln(self) -> Self;
+    fn ln_1p(self) -> Self;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    fn tanh(self) -> Self;
+    fn erf(self) -> Self;
+    fn powf(self, p: Self) -> Self;
+    fn maxf(self, other: Self) -> Self;
+    fn minf(self, other: Self) -> Self;
+    fn is_finite(self) -> bool;
+    fn is_nan(self) -> bool;
+    /// The thread-local buffer pool of this element type (see `pool.rs`).
+    fn pool() -> &'static LocalKey<RefCell<Pool<Self>>>;
+}
+
+macro_rules! impl_float {
+    ($t:ident, $pool:ident, $erf:path) => {
+        thread_local! {
+            static $pool: RefCell<Pool<$t>> = RefCell::new(Pool::new());
+        }
+        impl Float for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            const TWO: Self = 2.0;
+            const HALF: Self = 0.5;
+            const INFINITY: Self = $t::INFINITY;
+            const NEG_INFINITY: Self = $t::NEG_INFINITY;
+            const EPSILON: Self = $t::EPSILON;
+            const NAME: &'static str = stringify!($t);
+
+            #[inline(always)]
+            fn from_f64(v: f64) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                $t::exp(self)
+            }
+            #[inline(always)]
+            fn ln(self) -> Self {
+                $t::ln(self)
+            }
+            #[inline(always)]
+            fn ln_1p(self) -> Self {
+                $t::ln_1p(self)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $t::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $t::abs(self)
+            }
+            #[inline(always)]
+            fn tanh(self) -> Self {
+                $t::tanh(self)
+            }
+            #[inline(always)]
+            fn erf(self) -> Self {
+                $erf(self)
+            }
+            #[inline(always)]
+            fn powf(self, p: Self) -> Self {
+                $t::powf(self, p)
+            }
+            #[inline(always)]
+            fn maxf(self, other: Self) -> Self {
+                if self >= other { self } else { other }
+            }
+            #[inline(always)]
+            fn minf(self, other: Self) -> Self {
+                if self <= other { self } else { other }
+            }
+            #[inline(always)]
+            fn is_finite(self) -> bool {
+                $t::is_finite(self)
+            }
+            #[inline(always)]
+            fn is_nan(self) -> bool {
+                $t::is_nan(self)
+            }
+            fn pool() -> &'static LocalKey<RefCell<Pool<Self>>> {
+                &$pool
+            }
+        }
+    };
+}
+
+impl_float!(f32, POOL_F32, libm::erff);
+impl_float!(f64, POOL_F64, libm::erf);

@@ -1,0 +1,6 @@
+//! Slice-level loops and faer calls. No graph knowledge lives here.
+
+pub mod axis;
+pub mod broadcast;
+pub mod elementwise;
+pub mod matmul;

@@ -1,0 +1,178 @@
+//! The f64 gradient-check harness shared by the cross-crate tests.
+//!
+//! Method (architecture.md §12, with a stricter stencil):
+//! 1. Build a recording graph with the inputs as `g.input(..)` and run `f`.
+//! 2. A non-scalar output is reduced with a **random fixed cotangent**, `Σ out ⊙ R`, never
+//!    with a plain sum: an all-ones cotangent hides transposition and indexing bugs.
+//! 3. Every input element is compared with a **central finite difference**, the fourth-order
+//!    five-point stencil `(−f(x+2h) + 8f(x+h) − 8f(x−h) + f(x−2h)) / 12h`, h = 1e-4.
+//!    Its truncation error is O(h⁴) ≈ 1e-16 and its rounding error about 1e-12·|f|, so the
+//!    reverse-mode gradient must agree to a relative error of 1e-6
+//!    (`|a − n| / max(|a|, |n|, 1)`), a bound the plain 2-point stencil with h = 1e-6 could
+//!    not certify. Points are drawn at least 1e-3 away from kinks (relu, abs, clamp, ...),
+//!    well outside the stencil's ±2h, so no looser tolerance is needed anywhere.
+//!
+//! The finite-difference forwards run in `Graph::inference()`.
+
+use autograd::{Graph, Tensor, Var};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+
+/// The acceptance bound of the suite: max relative error of any gradient element.
+pub const TOLERANCE: f64 = 1e-6;
+/// Finite-difference step.
+pub const STEP: f64 = 1e-4;
+
+/// A seeded generator for test data.
+pub fn rng(seed: u64) -> Xoshiro256PlusPlus {
+    Xoshiro256PlusPlus::seed_from_u64(seed)
+}
+
+/// Uniform values in [lo, hi).
+pub fn uniform(rng: &mut Xoshiro256PlusPlus, dims: &[usize], lo: f64, hi: f64) -> Tensor<f64> {
+    Tensor::from_fn(dims, |_| rng.random_range(lo..hi))
+}
+
+/// Uniform values in ±[lo, hi) with a random sign: at least `lo` away from 0, for ops with a
+/// kink at zero (relu, abs, leaky_relu, elu).
+pub fn away_from_zero(
+    rng: &mut Xoshiro256PlusPlus,
+    dims: &[usize],
+    lo: f64,
+    hi: f64,
+) -> Tensor<f64> {
+    Tensor::from_fn(dims, |_| {
+        let m = rng.random_range(lo..hi);
+        if rng.random_bool(0.5) { m } else { -m }
+    })
+}
+
+/// Distinct values (for max/min and ties): a random permutation of an evenly spaced grid,
+/// spacing 0.1, plus small jitter.
+pub fn distinct(rng: &mut Xoshiro256PlusPlus, dims: &[usize]) -> Tensor<f64> {
+    let n: usize = dims.iter().product();
+    let mut vals: Vec<f64> = (0..n)
+        .map(|i| (i as f64 - n as f64 / 2.0) * 0.1 + rng.random_range(0.0..0.01))
+        .collect();
+    for i in (1..n).rev() {
+        let j = rng.random_range(0..=i);
+        vals.swap(i, j);
+    }
+    Tensor::from_vec(dims, vals)
+}
+
+/// What a check found.
+#[derive(Debug, Clone)]
+pub struct GradReport {
+    /// Largest `|a − n| / max(|a|, |n|, 1)` over all input elements.
+    pub max_rel_err: f64,
+    /// Where it was: (input number, element index, analytic, numeric).
+    pub worst: (usize, usize, f64, f64),
+    /// Number of input elements compared.
+    pub compared: usize,
+}
+
+fn scalarise(out: &Tensor<f64>, cot: &Tensor<f64>) -> f64 {
+    out.data().iter().zip(cot.data()).map(|(a, b)| a * b).sum()
+}
+
+/// Compares reverse-mode and finite-difference gradients of `f` at `inputs`; `seed` fixes
+/// the cotangent. A gradient that never arrives (`None`) counts as zero.
+pub fn grad_report<F>(f: F, inputs: &[Tensor<f64>], seed: u64) -> GradReport
+where
+    F: for<'g> Fn(&mut Graph<'g, f64>, &[Var]) -> Var,
+{
+    let eval = |xs: &[Tensor<f64>]| -> Tensor<f64> {
+        let mut g = Graph::inference();
+        let vars: Vec<Var> = xs.iter().map(|x| g.constant(x.clone())).collect();
+        let out = f(&mut g, &vars);
+        g.value(out).to_tensor()
+    };
+    let out0 = eval(inputs);
+    let mut r = rng(seed ^ 0x9E37_79B9_7F4A_7C15);
+    let cot = Tensor::from_fn(out0.shape(), |_| r.random_range(-1.0..1.0));
+
+    // analytic
+    let analytic: Vec<Tensor<f64>> = {
+        let mut g = Graph::new();
+        let vars: Vec<Var> = inputs.iter().map(|x| g.input(x.clone())).collect();
+        let out = f(&mut g, &vars);
+        let loss = if g.shape(out).numel() == 1 && g.shape(out).rank() == 0 {
+            // a scalar still gets the random scale, so a wrong constant factor shows
+            let c = g.constant(cot.clone());
+            g.mul(out, c)
+        } else {
+            let c = g.constant(cot.clone());
+            let p = g.mul(out, c);
+            g.sum(p)
+        };
+        let grads = g.backward(loss);
+        vars.iter()
+            .zip(inputs)
+            .map(|(&v, x)| {
+                grads
+                    .of_input(v)
+                    .cloned()
+                    .unwrap_or_else(|| Tensor::zeros(x.shape()))
+            })
+            .collect()
+    };
+
+    let mut report = GradReport {
+        max_rel_err: 0.0,
+        worst: (0, 0, 0.0, 0.0),
+        compared: 0,
+    };
+    let mut xs: Vec<Tensor<f64>> = inputs.to_vec();
+    for (k, a) in analytic.iter().enumerate() {
+        assert_eq!(
+            a.shape(),
+            inputs[k].shape(),
+            "gradient of input {k} has the wrong shape"
+        );
+        for e in 0..inputs[k].numel() {
+            let x0 = inputs[k].data()[e];
+            let mut at = |d: f64| {
+                xs[k].data_mut()[e] = x0 + d;
+                let v = scalarise(&eval(&xs), &cot);
+                xs[k].data_mut()[e] = x0;
+                v
+            };
+            let h = STEP;
+            let num = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+            let ana = a.data()[e];
+            let err = (ana - num).abs() / ana.abs().max(num.abs()).max(1.0);
+            // a NaN gradient must fail: it is recorded as an infinite error
+            if err.is_nan() || err > report.max_rel_err {
+                report.max_rel_err = if err.is_nan() { f64::INFINITY } else { err };
+                report.worst = (k, e, ana, num);
+            }
+            report.compared += 1;
+        }
+    }
+    report
+}
+
+/// Asserts that `f`'s gradients at `inputs` pass the suite's tolerance.
+#[track_caller]
+pub fn check_grad<F>(name: &str, f: F, inputs: &[Tensor<f64>])
+where
+    F: for<'g> Fn(&mut Graph<'g, f64>, &[Var]) -> Var,
+{
+    let shapes: Vec<String> = inputs.iter().map(|t| format!("{}", t.shape())).collect();
+    let r = grad_report(f, inputs, 7);
+    assert!(
+        r.compared > 0 || inputs.iter().all(|t| t.numel() == 0),
+        "{name}: nothing compared"
+    );
+    assert!(
+        r.max_rel_err <= TOLERANCE,
+        "{name} at input shapes {shapes:?}: max relative error {:.3e} > {TOLERANCE:e} \
+         (input {}, element {}: analytic {:.12e}, numeric {:.12e})",
+        r.max_rel_err,
+        r.worst.0,
+        r.worst.1,
+        r.worst.2,
+        r.worst.3
+    );
+}

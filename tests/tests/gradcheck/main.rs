@@ -1,0 +1,10 @@
+//! The gradient-check suite: every differentiable op of `autograd`, checked in f64 against
+//! fourth-order central finite differences (see `delayrl_tests` for the method and bound).
+
+mod composite;
+mod elementwise;
+mod index;
+mod matmul;
+mod property;
+mod reduce;
+mod structural;
