@@ -283,6 +283,10 @@ impl<'a, T: Float> Graph<'a, T> {
     pub fn constant(&mut self, t: Tensor<T>) -> Var {
         self.push_node(Value::Owned(t), Op::Leaf(LeafKind::Constant), false)
     }
+    /// A constant leaf that borrows its tensor instead of taking it (no copy).
+    pub fn constant_ref(&mut self, t: &'a Tensor<T>) -> Var {
+        self.push_node(Value::Borrowed(t), Op::Leaf(LeafKind::Constant), false)
+    }
     /// A leaf that wants a gradient, reported by `Grads::of_input` (gradient checks, inputs).
     pub fn input(&mut self, t: Tensor<T>) -> Var {
         let rg = self.recording;

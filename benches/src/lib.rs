@@ -1,1 +1,86 @@
+//! Timing helpers for the benches: the same method as ../shared/baselines/benchutil.py
+//! (warm-up, samples of ~0.2 s, median/min over repeats), plus on-CPU thread time, because the
+//! machines are shared and wall time alone is unreliable (architecture.md §12).
 
+use std::time::{Duration, Instant};
+
+/// Nanoseconds this thread has spent on a CPU (Linux `schedstat`), if available.
+pub fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Stats {
+    pub name: String,
+    /// microseconds per call, over `samples` samples
+    pub median_us: f64,
+    pub min_us: f64,
+    pub max_us: f64,
+    /// median on-CPU thread time per call; equal to `median_us` when never descheduled
+    pub cpu_median_us: Option<f64>,
+    pub samples: usize,
+    pub calls_per_sample: usize,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Times `f`: at least 0.5 s (and 3 calls) of warm-up, then `repeats` samples of ~`sample_s`.
+pub fn bench(name: &str, repeats: usize, sample_s: f64, mut f: impl FnMut()) -> Stats {
+    let warm = Instant::now();
+    let mut calls = 0usize;
+    while calls < 3 || warm.elapsed() < Duration::from_millis(500) {
+        f();
+        calls += 1;
+    }
+    let per_call = warm.elapsed().as_secs_f64() / calls as f64;
+    let inner = ((sample_s / per_call).ceil() as usize).max(1);
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        let c0 = thread_cpu_ns();
+        let t0 = Instant::now();
+        for _ in 0..inner {
+            f();
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        wall.push(dt / inner as f64 * 1e6);
+        if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
+            cpu.push((b - a) as f64 / 1e3 / inner as f64);
+        }
+    }
+    let min = wall.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = wall.iter().cloned().fold(0.0, f64::max);
+    Stats {
+        name: name.to_string(),
+        median_us: median(&mut wall),
+        min_us: min,
+        max_us: max,
+        cpu_median_us: (!cpu.is_empty()).then(|| median(&mut cpu)),
+        samples: repeats,
+        calls_per_sample: inner,
+    }
+}
+
+/// Prints one human line and one JSON line per result.
+pub fn report(stats: &Stats, extra: serde_json::Value) {
+    eprintln!(
+        "{:<48} median {:>9.1} µs   min {:>9.1} µs   cpu {:>9.1} µs",
+        stats.name,
+        stats.median_us,
+        stats.min_us,
+        stats.cpu_median_us.unwrap_or(f64::NAN)
+    );
+    let mut v = serde_json::to_value(stats).unwrap();
+    if let (Some(o), serde_json::Value::Object(e)) = (v.as_object_mut(), extra) {
+        o.extend(e);
+    }
+    println!("{v}");
+}

@@ -34,7 +34,10 @@ struct DemoConfig {
 }
 
 fn parse(args: &[String]) -> Result<DemoConfig, String> {
-    let mut cfg = DemoConfig { seed: 0, steps: 3000 };
+    let mut cfg = DemoConfig {
+        seed: 0,
+        steps: 3000,
+    };
     let mut it = args.iter();
     if let Some(first) = args.first() {
         match first.as_str() {
@@ -76,7 +79,11 @@ struct Layer {
 impl Layer {
     fn new(d_in: usize, d_out: usize, rng: &mut Xoshiro256PlusPlus) -> Self {
         let bound = 1.0 / (d_in as f32).sqrt();
-        let mut u = |n: usize| (0..n).map(|_| rng.random_range(-bound..bound)).collect::<Vec<f32>>();
+        let mut u = |n: usize| {
+            (0..n)
+                .map(|_| rng.random_range(-bound..bound))
+                .collect::<Vec<f32>>()
+        };
         Layer {
             w: Param::new(Tensor::from_vec([d_in, d_out], u(d_in * d_out))),
             b: Param::new(Tensor::from_vec([d_out], u(d_out))),
@@ -87,7 +94,10 @@ impl Layer {
 fn demo(cfg: DemoConfig) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
     let sizes = [1, 64, 64, 1];
-    let mut net: Vec<Layer> = sizes.windows(2).map(|w| Layer::new(w[0], w[1], &mut rng)).collect();
+    let mut net: Vec<Layer> = sizes
+        .windows(2)
+        .map(|w| Layer::new(w[0], w[1], &mut rng))
+        .collect();
     let n = 256;
     let xs: Vec<f32> = (0..n)
         .map(|i| -std::f32::consts::PI + 2.0 * std::f32::consts::PI * i as f32 / (n - 1) as f32)
@@ -98,9 +108,17 @@ fn demo(cfg: DemoConfig) {
     let (lr, momentum) = (0.05f32, 0.9f32);
     let mut velocity: Vec<Tensor> = net
         .iter()
-        .flat_map(|l| [Tensor::zeros(l.w.value.shape()), Tensor::zeros(l.b.value.shape())])
+        .flat_map(|l| {
+            [
+                Tensor::zeros(l.w.value.shape()),
+                Tensor::zeros(l.b.value.shape()),
+            ]
+        })
         .collect();
-    println!("delayrl demo: MLP {sizes:?} (tanh) fits y = sin(x) on [-pi, pi], {n} points, SGD+momentum, seed {}", cfg.seed);
+    println!(
+        "delayrl demo: MLP {sizes:?} (tanh) fits y = sin(x) on [-pi, pi], {n} points, SGD+momentum, seed {}",
+        cfg.seed
+    );
     let start = Instant::now();
     for step in 0..=cfg.steps {
         let (loss, grads) = {
@@ -124,7 +142,13 @@ fn demo(cfg: DemoConfig) {
         let params = net.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
         for (p, v) in params.zip(velocity.iter_mut()) {
             let Some(grad) = grads.of(p) else { continue };
-            for ((pv, vv), &gv) in p.value.data_mut().iter_mut().zip(v.data_mut()).zip(grad.data()) {
+            for ((pv, vv), &gv) in p
+                .value
+                .data_mut()
+                .iter_mut()
+                .zip(v.data_mut())
+                .zip(grad.data())
+            {
                 *vv = momentum * *vv + gv;
                 *pv -= lr * *vv;
             }
