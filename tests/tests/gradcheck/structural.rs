@@ -1,7 +1,7 @@
 //! Structural properties of the tape: accumulation, detach, frozen, steps, modes, fused ops
 //! against their compositions, f32 vs f64, and that the harness itself can fail.
 
-use autograd::{Graph, Param, Tensor};
+use autograd::{Float, Graph, Param, Tensor};
 use delayrl_tests::{TOLERANCE, grad_report, rng, uniform};
 
 #[test]
@@ -127,7 +127,7 @@ fn unused_parameter_has_no_gradient() {
     assert!(grads.of(&used).is_some() && grads.of(&unused).is_none());
 }
 
-fn composite_forward(g: &mut Graph<'_, f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> Tensor<f64> {
+fn composite_forward<T: Float>(g: &mut Graph<'_, T>, x: &Tensor<T>, w: &Tensor<T>) -> Tensor<T> {
     let xv = g.constant(x.clone());
     let wv = g.constant(w.clone());
     let h = g.linear(xv, wv, None);
@@ -290,19 +290,8 @@ fn f32_and_f64_forwards_agree() {
     let x = uniform(&mut r, &[4, 3], -1.0, 1.0);
     let w = uniform(&mut r, &[3, 4], -1.0, 1.0);
     let run64 = composite_forward(&mut Graph::new(), &x, &w);
-    let (x32, w32) = (x.cast::<f32>(), w.cast::<f32>());
-    let mut g = Graph::<f32>::new();
-    let (xv, wv) = (g.constant(x32), g.constant(w32));
-    let h = g.linear(xv, wv, None);
-    let h = g.gelu(h);
-    let s = g.softmax_last(h);
-    let m = g.max_axis(s, 0, false);
-    let l = g.logsumexp_last(h);
-    let c = g.concat_last(&[s, l]);
-    let n = g.narrow_last(c, 1, 2);
-    let rr = g.sum_last(n);
-    let out = g.add(rr, m);
-    let run32: Vec<f64> = g.data(out).iter().map(|&v| v as f64).collect();
+    let run32 = composite_forward(&mut Graph::<f32>::new(), &x.cast::<f32>(), &w.cast::<f32>());
+    let run32: Vec<f64> = run32.data().iter().map(|&v| v as f64).collect();
     assert_close("f32 vs f64", &run32, run64.data(), 1e-4);
 }
 
