@@ -11,7 +11,7 @@ use crate::kernels::broadcast::{Side, binary_backward};
 use crate::kernels::elementwise::{acc1, acc2, acc3};
 use crate::kernels::matmul::{MatOperand, MatmulPlan, gemm};
 use crate::ops_support::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
-use crate::ops_support::{invert_perm, permute_copy};
+use crate::ops_support::{invert_perm, permute_copy, row_stats};
 use crate::{Float, Grads, Graph, Shape, Tensor, Var, pool};
 
 /// Per-node gradient slots for one sweep.
@@ -542,6 +542,54 @@ fn backward_node<T: Float>(
             if need(target) {
                 let (dst, fresh) = store.slot(target, shape(target));
                 acc2(dst, fresh, pd, td, |p, t| scale * (t - p));
+            }
+        }
+
+        Op::LayerNorm {
+            x,
+            gamma,
+            beta,
+            eps,
+        } => {
+            // x̂ = (x − μ)·r, r = 1/√(σ² + eps), y = x̂γ + β:
+            // dβ = Σ_rows dy, dγ = Σ_rows dy·x̂,
+            // dx = r·(dx̂ − mean(dx̂) − x̂·mean(dx̂·x̂)) with dx̂ = dy·γ
+            let sx = shape(x);
+            let d = sx.last().max(1);
+            let (xd, gd) = (data(x), data(gamma));
+            let inv_d = T::ONE / T::from_usize(d);
+            if need(x) {
+                let (dst, fresh) = store.slot(x, sx);
+                let rows = xd.chunks_exact(d).zip(g.chunks_exact(d));
+                for ((row, gr), dr) in rows.zip(dst.chunks_exact_mut(d)) {
+                    let (mean, rstd) = row_stats(row, eps);
+                    let (mut m1, mut m2) = (T::ZERO, T::ZERO);
+                    for ((&v, &gy), &ga) in row.iter().zip(gr).zip(gd) {
+                        let dxh = gy * ga;
+                        m1 += dxh;
+                        m2 += dxh * (v - mean) * rstd;
+                    }
+                    let (m1, m2) = (m1 * inv_d, m2 * inv_d);
+                    for (((o, &v), &gy), &ga) in dr.iter_mut().zip(row).zip(gr).zip(gd) {
+                        let val = rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
+                        if fresh { *o = val } else { *o += val }
+                    }
+                }
+            }
+            if need(gamma) {
+                let dst = store.slot_zeroed(gamma, shape(gamma));
+                for (row, gr) in xd.chunks_exact(d).zip(g.chunks_exact(d)) {
+                    let (mean, rstd) = row_stats(row, eps);
+                    for ((o, &v), &gy) in dst.iter_mut().zip(row).zip(gr) {
+                        *o += gy * (v - mean) * rstd;
+                    }
+                }
+            }
+            if need(beta) {
+                let dst = store.slot_zeroed(beta, shape(beta));
+                for gr in g.chunks_exact(d) {
+                    acc1(dst, false, gr, |v| v);
+                }
             }
         }
 

@@ -172,6 +172,13 @@ pub(crate) enum Op<T> {
         pred: Var,
         target: Var,
     },
+    /// fused layer norm over the last axis; row statistics are recomputed in backward
+    LayerNorm {
+        x: Var,
+        gamma: Var,
+        beta: Var,
+        eps: T,
+    },
     Huber {
         pred: Var,
         target: Var,

@@ -24,6 +24,7 @@ mod tensor;
 /// Helpers shared between the forward ops and the backward sweep.
 mod ops_support {
     pub(crate) use crate::ops::elementwise_support::*;
+    pub(crate) use crate::ops::fused_support::*;
     pub(crate) use crate::ops::index_support::*;
 }
 

@@ -1,7 +1,7 @@
 //! Fused losses: mean squared error and Huber, each one node.
 
 use crate::graph::Op;
-use crate::{Float, Graph, Tensor, Var};
+use crate::{Float, Graph, Tensor, Var, pool};
 
 impl<'a, T: Float> Graph<'a, T> {
     #[track_caller]
@@ -51,5 +51,52 @@ impl<'a, T: Float> Graph<'a, T> {
             delta,
         };
         self.push_op(Tensor::scalar(loss), op, &[pred, target])
+    }
+}
+
+/// Mean and 1/√(var + eps) of one row (biased variance, as PyTorch).
+#[inline]
+pub(crate) fn row_stats<T: Float>(row: &[T], eps: T) -> (T, T) {
+    let n = T::from_usize(row.len().max(1));
+    let mean = row.iter().fold(T::ZERO, |s, &v| s + v) / n;
+    let var = row
+        .iter()
+        .fold(T::ZERO, |s, &v| s + (v - mean) * (v - mean))
+        / n;
+    (mean, T::ONE / (var + eps).sqrt())
+}
+
+impl<'a, T: Float> Graph<'a, T> {
+    /// Fused layer norm over the last axis: `(x − mean)/√(var + eps)·γ + β`, x `[..., d]`,
+    /// γ and β `[d]`.
+    #[track_caller]
+    pub fn layer_norm_last(&mut self, x: Var, gamma: Var, beta: Var, eps: T) -> Var {
+        let sx = self.shape(x);
+        let d = sx.last();
+        for (name, v) in [("gamma", gamma), ("beta", beta)] {
+            let s = self.shape(v);
+            assert!(
+                s.dims() == [d],
+                "layer_norm_last: input {sx} vs {name} {s}: {name} must be [{d}]"
+            );
+        }
+        let (xd, gd, bd) = (self.data(x), self.data(gamma), self.data(beta));
+        let mut out = pool::take_for_overwrite(sx.numel());
+        for (row, o) in xd
+            .chunks_exact(d.max(1))
+            .zip(out.chunks_exact_mut(d.max(1)))
+        {
+            let (mean, rstd) = row_stats(row, eps);
+            for (((o, &v), &g), &b) in o.iter_mut().zip(row).zip(gd).zip(bd) {
+                *o = (v - mean) * rstd * g + b;
+            }
+        }
+        let op = Op::LayerNorm {
+            x,
+            gamma,
+            beta,
+            eps,
+        };
+        self.push_op(Tensor::from_vec(sx, out), op, &[x, gamma, beta])
     }
 }

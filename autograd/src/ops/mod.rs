@@ -10,6 +10,9 @@ mod reduce;
 pub(crate) mod elementwise_support {
     pub(crate) use super::elementwise::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
 }
+pub(crate) mod fused_support {
+    pub(crate) use super::fused::row_stats;
+}
 pub(crate) mod index_support {
     pub(crate) use super::index::{invert_perm, permute_copy};
 }

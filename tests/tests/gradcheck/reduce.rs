@@ -124,3 +124,19 @@ fn softmax_with_masked_entries() {
         &[x],
     );
 }
+
+#[test]
+fn layer_norm_last() {
+    for (i, dims) in [&[4][..], &[3, 5], &[2, 3, 4], &[2, 1]].iter().enumerate() {
+        let mut r = rng(790 + i as u64);
+        let d = *dims.last().unwrap();
+        let x = uniform(&mut r, dims, -2.0, 2.0);
+        let gamma = uniform(&mut r, &[d], 0.5, 1.5);
+        let beta = uniform(&mut r, &[d], -0.5, 0.5);
+        check_grad(
+            "layer_norm_last",
+            |g, v| g.layer_norm_last(v[0], v[1], v[2], 1e-5),
+            &[x, gamma, beta],
+        );
+    }
+}

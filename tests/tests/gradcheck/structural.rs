@@ -319,3 +319,49 @@ fn grads_global_norm_and_clipping() {
     let clipped = grads.of(&a).unwrap().data();
     assert!((clipped[0] - 0.6).abs() < 1e-6 && (clipped[1] - 0.8).abs() < 1e-6);
 }
+
+#[test]
+fn fused_layer_norm_matches_composition() {
+    let mut r = rng(3300);
+    let x = uniform(&mut r, &[4, 6], -2.0, 2.0);
+    let gamma = uniform(&mut r, &[6], 0.5, 1.5);
+    let beta = uniform(&mut r, &[6], -0.5, 0.5);
+    let pattern = Tensor::from_fn([4, 6], |k| ((k * 7) % 5) as f64 - 2.0);
+    let run = |fused: bool| -> Vec<Vec<f64>> {
+        let mut g = Graph::new();
+        let (xv, gv, bv) = (
+            g.input(x.clone()),
+            g.input(gamma.clone()),
+            g.input(beta.clone()),
+        );
+        let y = if fused {
+            g.layer_norm_last(xv, gv, bv, 1e-5)
+        } else {
+            let mean = g.mean_last(xv);
+            let c = g.sub(xv, mean);
+            let c2 = g.square(c);
+            let var = g.mean_last(c2);
+            let ve = g.add_scalar(var, 1e-5);
+            let sd = g.sqrt(ve);
+            let xh = g.div(c, sd);
+            let s = g.mul(xh, gv);
+            g.add(s, bv)
+        };
+        let vals = g.data(y).to_vec();
+        let p = g.constant(pattern.clone());
+        let w = g.mul(y, p);
+        let l = g.sum(w);
+        let grads = g.backward(l);
+        let mut out = vec![vals];
+        for v in [xv, gv, bv] {
+            out.push(grads.of_input(v).unwrap().data().to_vec());
+        }
+        out
+    };
+    for (n, (a, b)) in ["y", "dx", "dgamma", "dbeta"]
+        .iter()
+        .zip(run(true).iter().zip(&run(false)))
+    {
+        assert_close(n, a, b, 1e-12);
+    }
+}
