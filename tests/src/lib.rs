@@ -176,3 +176,134 @@ where
         r.worst.3
     );
 }
+
+/// Module-level check (architecture.md §12): for `DIRECTIONS` random unit directions u over
+/// all of `model`'s parameters jointly, ⟨∇θ f, u⟩ against the five-point difference of
+/// f(θ + εu); the `inputs` are checked element by element as in `check_grad`. The output is
+/// reduced with a fixed random cotangent as there. Returns the worst relative error.
+pub fn module_grad_report<M, F>(model: &mut M, f: F, inputs: &[Tensor<f64>], seed: u64) -> f64
+where
+    M: nn::Module<f64>,
+    F: for<'g> Fn(&'g M, &mut Graph<'g, f64>, &[Var]) -> Var,
+{
+    const DIRECTIONS: usize = 5;
+    let forward = |m: &M, xs: &[Tensor<f64>], cot: Option<&Tensor<f64>>| -> (Tensor<f64>, f64) {
+        let mut g = Graph::inference();
+        let vars: Vec<Var> = xs.iter().map(|x| g.constant(x.clone())).collect();
+        let out = f(m, &mut g, &vars);
+        let t = g.value(out).to_tensor();
+        let s = cot.map(|c| scalarise(&t, c)).unwrap_or(0.0);
+        (t, s)
+    };
+    let (out0, _) = forward(model, inputs, None);
+    let mut r = rng(seed ^ 0x5851_F42D_4C95_7F2D);
+    let cot = Tensor::from_fn(out0.shape(), |_| r.random_range(-1.0..1.0));
+
+    // analytic gradients of params and inputs
+    let (param_grads, input_grads): (Vec<Tensor<f64>>, Vec<Tensor<f64>>) = {
+        let mut g = Graph::new();
+        let vars: Vec<Var> = inputs.iter().map(|x| g.input(x.clone())).collect();
+        let m: &M = model;
+        let out = f(m, &mut g, &vars);
+        let c = g.constant(cot.clone());
+        let p = g.mul(out, c);
+        let loss = g.sum(p);
+        let grads = g.backward(loss);
+        let mut pg = Vec::new();
+        m.visit(&mut |p| {
+            pg.push(
+                grads
+                    .of(p)
+                    .cloned()
+                    .unwrap_or_else(|| Tensor::zeros(p.value.shape())),
+            )
+        });
+        let ig = vars
+            .iter()
+            .zip(inputs)
+            .map(|(&v, x)| {
+                grads
+                    .of_input(v)
+                    .cloned()
+                    .unwrap_or_else(|| Tensor::zeros(x.shape()))
+            })
+            .collect();
+        (pg, ig)
+    };
+    let rel = |a: f64, n: f64| {
+        let e = (a - n).abs() / a.abs().max(n.abs()).max(1.0);
+        if e.is_nan() { f64::INFINITY } else { e }
+    };
+    let mut worst = 0.0f64;
+    let h = STEP;
+    // directional checks over all parameters
+    for _ in 0..DIRECTIONS {
+        let dirs: Vec<Tensor<f64>> = param_grads
+            .iter()
+            .map(|g| Tensor::from_fn(g.shape(), |_| r.random_range(-1.0..1.0)))
+            .collect();
+        let norm = dirs
+            .iter()
+            .flat_map(|d| d.data())
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
+        let analytic: f64 = param_grads
+            .iter()
+            .zip(&dirs)
+            .flat_map(|(g, d)| g.data().iter().zip(d.data()))
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / norm;
+        let mut at = |step: f64| {
+            let mut k = 0;
+            model.visit_mut(&mut |p| {
+                for (v, d) in p.value.data_mut().iter_mut().zip(dirs[k].data()) {
+                    *v += step * d / norm;
+                }
+                k += 1;
+            });
+            let s = forward(model, inputs, Some(&cot)).1;
+            let mut k = 0;
+            model.visit_mut(&mut |p| {
+                for (v, d) in p.value.data_mut().iter_mut().zip(dirs[k].data()) {
+                    *v -= step * d / norm;
+                }
+                k += 1;
+            });
+            s
+        };
+        let numeric = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+        worst = worst.max(rel(analytic, numeric));
+    }
+    // elementwise checks of the inputs
+    let mut xs = inputs.to_vec();
+    for (k, a) in input_grads.iter().enumerate() {
+        for e in 0..inputs[k].numel() {
+            let x0 = inputs[k].data()[e];
+            let mut at = |d: f64| {
+                xs[k].data_mut()[e] = x0 + d;
+                let v = forward(model, &xs, Some(&cot)).1;
+                xs[k].data_mut()[e] = x0;
+                v
+            };
+            let numeric = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+            worst = worst.max(rel(a.data()[e], numeric));
+        }
+    }
+    worst
+}
+
+/// Asserts `module_grad_report` is within the suite's tolerance.
+#[track_caller]
+pub fn check_module<M, F>(name: &str, model: &mut M, f: F, inputs: &[Tensor<f64>])
+where
+    M: nn::Module<f64>,
+    F: for<'g> Fn(&'g M, &mut Graph<'g, f64>, &[Var]) -> Var,
+{
+    let err = module_grad_report(model, f, inputs, 11);
+    assert!(
+        err <= TOLERANCE,
+        "{name}: max relative error {err:.3e} > {TOLERANCE:e}"
+    );
+}

@@ -4,6 +4,7 @@
 mod composite;
 mod elementwise;
 mod index;
+mod layers;
 mod matmul;
 mod property;
 mod reduce;

@@ -1,0 +1,68 @@
+//! Linear layers and activations.
+
+use autograd::{Float, Graph, Param, Var};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::init::Init;
+
+/// `y = x·W + b`, weight `[d_in, d_out]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct Linear<T: Float = f32> {
+    pub weight: Param<T>,
+    pub bias: Option<Param<T>>,
+}
+crate::impl_module!(Linear<T> { weight, bias });
+
+impl<T: Float> Linear<T> {
+    pub fn new(d_in: usize, d_out: usize, bias: bool, init: Init, rng: &mut impl Rng) -> Self {
+        let weight = Param::new(init.weight(&[d_in, d_out], rng));
+        let bias = bias.then(|| Param::new(init.bias(d_in, &[d_out], rng)));
+        Linear { weight, bias }
+    }
+    pub fn d_in(&self) -> usize {
+        self.weight.value.dims()[0]
+    }
+    pub fn d_out(&self) -> usize {
+        self.weight.value.dims()[1]
+    }
+    /// x: `[..., d_in]` -> `[..., d_out]`
+    pub fn forward<'a>(&'a self, g: &mut Graph<'a, T>, x: Var) -> Var {
+        let w = g.param(&self.weight);
+        let b = self.bias.as_ref().map(|b| g.param(b));
+        g.linear(x, w, b)
+    }
+}
+
+/// Elementwise nonlinearities used between layers.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Activation {
+    Identity,
+    Relu,
+    LeakyRelu(f64),
+    Elu(f64),
+    Tanh,
+    Sigmoid,
+    Softplus,
+    /// GELU, tanh approximation
+    Gelu,
+    /// GELU, exact (erf)
+    GeluErf,
+}
+
+impl Activation {
+    pub fn apply<T: Float>(self, g: &mut Graph<'_, T>, x: Var) -> Var {
+        match self {
+            Activation::Identity => x,
+            Activation::Relu => g.relu(x),
+            Activation::LeakyRelu(s) => g.leaky_relu(x, T::from_f64(s)),
+            Activation::Elu(a) => g.elu(x, T::from_f64(a)),
+            Activation::Tanh => g.tanh(x),
+            Activation::Sigmoid => g.sigmoid(x),
+            Activation::Softplus => g.softplus(x),
+            Activation::Gelu => g.gelu(x),
+            Activation::GeluErf => g.gelu_erf(x),
+        }
+    }
+}

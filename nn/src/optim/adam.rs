@@ -1,0 +1,127 @@
+//! Adam (Kingma & Ba 2015) and AdamW (Loshchilov & Hutter 2019) with PyTorch's defaults.
+
+use autograd::{Float, Grads, Shape, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::{Optimizer, check_state, for_each_with_grad, zeros_like};
+use crate::error::NnError;
+use crate::module::Module;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    pub lr: f64,
+    pub betas: (f64, f64),
+    pub eps: f64,
+    pub weight_decay: f64,
+    /// true: AdamW's decoupled decay θ ← θ(1 − lr·λ); false: PyTorch Adam's L2 (g ← g + λθ).
+    pub decoupled: bool,
+}
+
+impl Default for AdamConfig {
+    /// PyTorch's `torch.optim.Adam` defaults: lr 1e-3, betas (0.9, 0.999), eps 1e-8, no decay.
+    fn default() -> Self {
+        AdamConfig {
+            lr: 1e-3,
+            betas: (0.9, 0.999),
+            eps: 1e-8,
+            weight_decay: 0.0,
+            decoupled: false,
+        }
+    }
+}
+
+impl AdamConfig {
+    pub fn lr(lr: f64) -> Self {
+        AdamConfig {
+            lr,
+            ..Default::default()
+        }
+    }
+    /// `torch.optim.AdamW`: decoupled weight decay, default 1e-2.
+    pub fn adamw(lr: f64, weight_decay: f64) -> Self {
+        AdamConfig {
+            lr,
+            weight_decay,
+            decoupled: true,
+            ..Default::default()
+        }
+    }
+}
+
+/// Per parameter: first and second moments and its own step count (as PyTorch keeps one per
+/// parameter, so a parameter skipped for lack of a gradient keeps its bias correction).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct Adam<T: Float = f32> {
+    pub cfg: AdamConfig,
+    m: Vec<Tensor<T>>,
+    v: Vec<Tensor<T>>,
+    steps: Vec<u64>,
+}
+
+impl<T: Float> Adam<T> {
+    pub fn new<M: Module<T>>(model: &M, cfg: AdamConfig) -> Self {
+        let m = zeros_like(model);
+        let v = zeros_like(model);
+        let steps = vec![0; m.len()];
+        Adam { cfg, m, v, steps }
+    }
+    /// Step count of parameter `i` (visit order).
+    pub fn steps(&self, i: usize) -> u64 {
+        self.steps[i]
+    }
+    fn shapes(&self) -> Vec<Shape> {
+        self.m.iter().map(|t| t.shape()).collect()
+    }
+    /// Checks restored state against `model`, naming the first mismatching parameter.
+    pub fn check_compatible<M: Module<T>>(&self, model: &M) -> Result<(), NnError> {
+        check_state("Adam", model, &self.shapes())
+    }
+}
+
+impl<T: Float> Optimizer<T> for Adam<T> {
+    fn step<M: Module<T>>(&mut self, model: &mut M, grads: &Grads<T>) {
+        let AdamConfig {
+            lr,
+            betas: (b1, b2),
+            eps,
+            weight_decay: wd,
+            decoupled,
+        } = self.cfg;
+        let shapes = self.shapes();
+        let (ms, vs, steps) = (&mut self.m, &mut self.v, &mut self.steps);
+        for_each_with_grad("Adam", model, grads, &shapes, |i, p, g| {
+            steps[i] += 1;
+            let t = steps[i] as i32;
+            // bias corrections 1 − β^t, and PyTorch's step size lr / (1 − β₁^t)
+            let bc1 = 1.0 - b1.powi(t);
+            let bc2_sqrt = (1.0 - b2.powi(t)).sqrt();
+            let step_size = T::from_f64(lr / bc1);
+            let (tb1, tb2) = (T::from_f64(b1), T::from_f64(b2));
+            let (ob1, ob2) = (T::from_f64(1.0 - b1), T::from_f64(1.0 - b2));
+            let (teps, tbc2, twd) = (T::from_f64(eps), T::from_f64(bc2_sqrt), T::from_f64(wd));
+            let decay = T::from_f64(1.0 - lr * wd);
+            let (m, v) = (ms[i].data_mut(), vs[i].data_mut());
+            for (((th, &gr), m), v) in p.value.data_mut().iter_mut().zip(g.data()).zip(m).zip(v) {
+                let gr = if wd != 0.0 && !decoupled {
+                    gr + twd * *th
+                } else {
+                    gr
+                };
+                if wd != 0.0 && decoupled {
+                    *th *= decay; // θ ← θ(1 − lr·λ)
+                }
+                *m = tb1 * *m + ob1 * gr; // m ← β₁m + (1 − β₁)g
+                *v = tb2 * *v + ob2 * gr * gr; // v ← β₂v + (1 − β₂)g²
+                // θ ← θ − lr/(1 − β₁^t) · m / (√v/√(1 − β₂^t) + ε)   (eps outside the sqrt)
+                *th -= step_size * *m / (v.sqrt() / tbc2 + teps);
+            }
+        });
+    }
+    fn lr(&self) -> f64 {
+        self.cfg.lr
+    }
+    fn set_lr(&mut self, lr: f64) {
+        self.cfg.lr = lr;
+    }
+}

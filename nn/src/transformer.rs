@@ -1,0 +1,123 @@
+//! Pre-LayerNorm transformer encoder blocks and stacks.
+
+use autograd::{Float, Graph, Var};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::attention::{AttentionMask, MultiHeadAttention};
+use crate::embedding::Dropout;
+use crate::init::Init;
+use crate::layer_norm::LayerNorm;
+use crate::linear::{Activation, Linear};
+
+/// Reborrows an optional RNG for one call (a plain `as_deref_mut` cannot shorten the trait
+/// object's lifetime inside the `Option`).
+fn reborrow<'b>(rng: &'b mut Option<&mut dyn rand::Rng>) -> Option<&'b mut dyn rand::Rng> {
+    match rng {
+        Some(r) => Some(&mut **r),
+        None => None,
+    }
+}
+
+/// Shape of a block.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlockConfig {
+    pub d_model: usize,
+    pub heads: usize,
+    pub d_ff: usize,
+    pub dropout: f64,
+    pub activation: Activation,
+    pub init: Init,
+}
+
+impl BlockConfig {
+    /// GELU feed-forward, dropout 0.1, PyTorch default init.
+    pub fn new(d_model: usize, heads: usize, d_ff: usize) -> Self {
+        BlockConfig {
+            d_model,
+            heads,
+            d_ff,
+            dropout: 0.1,
+            activation: Activation::Gelu,
+            init: Init::TorchDefault,
+        }
+    }
+}
+
+/// x ← x + Drop(MHA(LN₁(x))); x ← x + Drop(W₂ act(W₁ LN₂(x))).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct EncoderBlock<T: Float = f32> {
+    pub ln1: LayerNorm<T>,
+    pub attn: MultiHeadAttention<T>,
+    pub ln2: LayerNorm<T>,
+    pub ff1: Linear<T>,
+    pub ff2: Linear<T>,
+    pub dropout: Dropout,
+    pub activation: Activation,
+}
+crate::impl_module!(EncoderBlock<T> { ln1, attn, ln2, ff1, ff2 });
+
+impl<T: Float> EncoderBlock<T> {
+    pub fn new(cfg: &BlockConfig, rng: &mut impl Rng) -> Self {
+        EncoderBlock {
+            ln1: LayerNorm::new(cfg.d_model),
+            attn: MultiHeadAttention::new(cfg.d_model, cfg.heads, cfg.init, rng),
+            ln2: LayerNorm::new(cfg.d_model),
+            ff1: Linear::new(cfg.d_model, cfg.d_ff, true, cfg.init, rng),
+            ff2: Linear::new(cfg.d_ff, cfg.d_model, true, cfg.init, rng),
+            dropout: Dropout::new(cfg.dropout),
+            activation: cfg.activation,
+        }
+    }
+    /// x: `[B, T, d]` -> `[B, T, d]`; `train_rng: None` = evaluation (no dropout).
+    pub fn forward<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        x: Var,
+        mask: AttentionMask<'_>,
+        mut train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
+        let h = self.ln1.forward(g, x);
+        let a = self.attn.forward(g, h, mask);
+        let a = self.dropout.forward(g, a, reborrow(&mut train_rng));
+        let x = g.add(x, a);
+        let h = self.ln2.forward(g, x);
+        let f = self.ff1.forward(g, h);
+        let f = self.activation.apply(g, f);
+        let f = self.ff2.forward(g, f);
+        let f = self.dropout.forward(g, f, train_rng);
+        g.add(x, f)
+    }
+}
+
+/// A stack of pre-LN blocks followed by a final LayerNorm (as GPT-2 / DFBT).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct TransformerEncoder<T: Float = f32> {
+    pub blocks: Vec<EncoderBlock<T>>,
+    pub final_ln: LayerNorm<T>,
+}
+crate::impl_module!(TransformerEncoder<T> { blocks, final_ln });
+
+impl<T: Float> TransformerEncoder<T> {
+    pub fn new(layers: usize, cfg: &BlockConfig, rng: &mut impl Rng) -> Self {
+        TransformerEncoder {
+            blocks: (0..layers).map(|_| EncoderBlock::new(cfg, rng)).collect(),
+            final_ln: LayerNorm::new(cfg.d_model),
+        }
+    }
+    pub fn forward<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        x: Var,
+        mask: AttentionMask<'_>,
+        mut train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
+        let mut h = x;
+        for b in &self.blocks {
+            h = b.forward(g, h, mask, reborrow(&mut train_rng));
+        }
+        self.final_ln.forward(g, h)
+    }
+}
