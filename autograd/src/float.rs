@@ -65,8 +65,15 @@ pub trait Float:
     fn pool() -> &'static LocalKey<RefCell<Pool<Self>>>;
 }
 
+// The transcendental functions come from the pure-Rust `libm` crate, not from std (which
+// calls the system's C libm). Measured on this project's machines: once faer's AVX-512
+// matmul kernels have run in a thread, every later call into glibc's exp/log/pow/tanh is
+// ~50x slower (10 ms instead of 0.2 ms for 65k expf calls; a transformer block spent 19 of
+// its 23 ms in softmax), while code compiled in our crates is unaffected. libm is musl's
+// implementation (errors within 1 ulp) and is already built as a faer dependency.
+// sqrt is a single instruction and stays on std.
 macro_rules! impl_float {
-    ($t:ident, $pool:ident, $erf:path) => {
+    ($t:ident, $pool:ident, $exp:path, $ln:path, $ln1p:path, $tanh:path, $erf:path, $pow:path) => {
         thread_local! {
             static $pool: RefCell<Pool<$t>> = RefCell::new(Pool::new());
         }
@@ -90,15 +97,15 @@ macro_rules! impl_float {
             }
             #[inline(always)]
             fn exp(self) -> Self {
-                $t::exp(self)
+                $exp(self)
             }
             #[inline(always)]
             fn ln(self) -> Self {
-                $t::ln(self)
+                $ln(self)
             }
             #[inline(always)]
             fn ln_1p(self) -> Self {
-                $t::ln_1p(self)
+                $ln1p(self)
             }
             #[inline(always)]
             fn sqrt(self) -> Self {
@@ -110,7 +117,7 @@ macro_rules! impl_float {
             }
             #[inline(always)]
             fn tanh(self) -> Self {
-                $t::tanh(self)
+                $tanh(self)
             }
             #[inline(always)]
             fn erf(self) -> Self {
@@ -118,7 +125,7 @@ macro_rules! impl_float {
             }
             #[inline(always)]
             fn powf(self, p: Self) -> Self {
-                $t::powf(self, p)
+                $pow(self, p)
             }
             #[inline(always)]
             fn maxf(self, other: Self) -> Self {
@@ -143,5 +150,5 @@ macro_rules! impl_float {
     };
 }
 
-impl_float!(f32, POOL_F32, libm::erff);
-impl_float!(f64, POOL_F64, libm::erf);
+impl_float!(f32, POOL_F32, libm::expf, libm::logf, libm::log1pf, libm::tanhf, libm::erff, libm::powf);
+impl_float!(f64, POOL_F64, libm::exp, libm::log, libm::log1p, libm::tanh, libm::erf, libm::pow);
