@@ -84,6 +84,12 @@ impl<'a, T: Float> Graph<'a, T> {
             let Some(dy) = store.slots[i].take() else {
                 continue;
             };
+            if let Op::Reshape(x) = node.op {
+                // same elements, new shape: dy moves to x under x's shape, no copy
+                let sx = value_shape(&nodes[x.index()]);
+                store.give(x, dy.reshape(sx));
+                continue;
+            }
             backward_node(nodes, aux, i, node, &dy, &mut store);
             // `dy` drops here and its buffer returns to the pool.
         }
@@ -133,12 +139,8 @@ fn backward_node<T: Float>(
     match node.op {
         Op::Leaf(_) | Op::Detach => {}
 
-        Op::Reshape(x) => {
-            // same elements, new shape: the gradient is dy viewed with x's shape (moved, no copy)
-            let mut t = Tensor::from_vec(shape(x), pool::take_for_overwrite(g.len()));
-            t.data_mut().copy_from_slice(g);
-            store.give(x, t);
-        }
+        // handled in the sweep, which owns dy and can move it
+        Op::Reshape(_) => unreachable!("reshape is handled before backward_node"),
 
         Op::Binary(op, a, b) => {
             let (sa, sb) = (shape(a), shape(b));

@@ -150,5 +150,23 @@ macro_rules! impl_float {
     };
 }
 
-impl_float!(f32, POOL_F32, libm::expf, libm::logf, libm::log1pf, libm::tanhf, libm::erff, libm::powf);
-impl_float!(f64, POOL_F64, libm::exp, libm::log, libm::log1p, libm::tanh, libm::erf, libm::pow);
+impl_float!(
+    f32,
+    POOL_F32,
+    libm::expf,
+    libm::logf,
+    libm::log1pf,
+    libm::tanhf,
+    libm::erff,
+    libm::powf
+);
+impl_float!(
+    f64,
+    POOL_F64,
+    libm::exp,
+    libm::log,
+    libm::log1p,
+    libm::tanh,
+    libm::erf,
+    libm::pow
+);

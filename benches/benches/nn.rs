@@ -17,28 +17,47 @@ use serde_json::json;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let repeats = args.iter().position(|a| a == "--repeats").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(15);
+    let repeats = args
+        .iter()
+        .position(|a| a == "--repeats")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(15);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
-    for (name, sizes, batch) in [("sac", vec![17, 256, 256, 6], 256), ("tiny", vec![6, 64, 64, 3], 64)] {
+    for (name, sizes, batch) in [
+        ("sac", vec![17, 256, 256, 6], 256),
+        ("tiny", vec![6, 64, 64, 3], 64),
+    ] {
         let mut net: Mlp = MlpConfig::new(&sizes).build(&mut rng);
         let mut opt = Adam::new(&net, AdamConfig::lr(1e-3));
         let x = Tensor::<f32>::from_fn([batch, sizes[0]], |_| rng.random_range(-1.0..1.0));
-        let y = Tensor::<f32>::from_fn([batch, *sizes.last().unwrap()], |_| rng.random_range(-1.0..1.0));
-        let s = bench(&format!("mlp_{name}_train_step_adam_f32"), repeats, 0.2, || {
-            let grads = {
-                let mut g = Graph::new();
-                let xv = g.constant_ref(&x);
-                let out = net.forward(&mut g, xv);
-                let t = g.constant_ref(&y);
-                let l = g.mse(out, t);
-                g.backward(l)
-            };
-            opt.step(&mut net, &grads);
+        let y = Tensor::<f32>::from_fn([batch, *sizes.last().unwrap()], |_| {
+            rng.random_range(-1.0..1.0)
         });
+        let s = bench(
+            &format!("mlp_{name}_train_step_adam_f32"),
+            repeats,
+            0.2,
+            || {
+                let grads = {
+                    let mut g = Graph::new();
+                    let xv = g.constant_ref(&x);
+                    let out = net.forward(&mut g, xv);
+                    let t = g.constant_ref(&y);
+                    let l = g.mse(out, t);
+                    g.backward(l)
+                };
+                opt.step(&mut net, &grads);
+            },
+        );
         report(&s, json!({"net": name, "sizes": sizes, "batch": batch}));
     }
     let (b, t, d, heads, ff) = (64, 16, 128, 4, 256);
-    let cfg = BlockConfig { dropout: 0.0, activation: Activation::Relu, ..BlockConfig::new(d, heads, ff) };
+    let cfg = BlockConfig {
+        dropout: 0.0,
+        activation: Activation::Relu,
+        ..BlockConfig::new(d, heads, ff)
+    };
     let block: EncoderBlock = EncoderBlock::new(&cfg, &mut rng);
     let x = Tensor::<f32>::from_fn([b, t, d], |_| rng.random_range(-1.0..1.0));
     let y = Tensor::<f32>::from_fn([b, t, d], |_| rng.random_range(-1.0..1.0));
@@ -51,9 +70,13 @@ fn main() {
         std::hint::black_box(g.backward(l));
     });
     let tok = (b * t) as f64;
-    let fwd_flops = 2.0 * tok * (4.0 * (d * d) as f64 + 2.0 * (d * ff) as f64) + 4.0 * tok * (t * d) as f64;
+    let fwd_flops =
+        2.0 * tok * (4.0 * (d * d) as f64 + 2.0 * (d * ff) as f64) + 4.0 * tok * (t * d) as f64;
     let fwd_bwd_flops = 3.0 * fwd_flops - 2.0 * tok * 3.0 * (d * d) as f64;
-    report(&s, json!({"batch": b, "seq": t, "d_model": d, "heads": heads, "ff": ff, "gflops": fwd_bwd_flops / (s.median_us * 1e-6) / 1e9}));
+    report(
+        &s,
+        json!({"batch": b, "seq": t, "d_model": d, "heads": heads, "ff": ff, "gflops": fwd_bwd_flops / (s.median_us * 1e-6) / 1e9}),
+    );
     let s = bench("transformer_block_fwd_inference_f32", repeats, 0.3, || {
         let mut g = Graph::inference();
         let xv = g.constant_ref(&x);

@@ -19,6 +19,26 @@ pub(crate) fn permute_copy<T: Float>(
     let sd = src_shape.padded();
     let od: [usize; MAX_RANK] = std::array::from_fn(|k| sd[perm[k] as usize]);
     let st: [usize; MAX_RANK] = std::array::from_fn(|k| ss[perm[k] as usize]);
+    if perm[3] == 3 {
+        // the last dim stays last: copy contiguous runs of od[3] (split/merge heads)
+        let run = od[3];
+        let mut o = 0;
+        for i0 in 0..od[0] {
+            for i1 in 0..od[1] {
+                for i2 in 0..od[2] {
+                    let base = i0 * st[0] + i1 * st[1] + i2 * st[2];
+                    let (s, d) = (&src[base..base + run], &mut dst[o..o + run]);
+                    if accumulate {
+                        d.iter_mut().zip(s).for_each(|(d, &s)| *d += s);
+                    } else {
+                        d.copy_from_slice(s);
+                    }
+                    o += run;
+                }
+            }
+        }
+        return;
+    }
     let mut o = 0;
     for i0 in 0..od[0] {
         for i1 in 0..od[1] {

@@ -181,13 +181,22 @@ impl<'a, T: Float> Graph<'a, T> {
                 return;
             }
             let mut s = T::ZERO;
-            for l in 0..len {
-                s += (xs[at(l)] - m).exp();
+            if which == 0 {
+                // softmax: keep each e^{x−m} in the output, then normalise (one exp per element)
+                for l in 0..len {
+                    let e = (xs[at(l)] - m).exp();
+                    out[at(l)] = e;
+                    s += e;
+                }
+            } else {
+                for l in 0..len {
+                    s += (xs[at(l)] - m).exp();
+                }
             }
             match which {
                 0 => {
                     let inv = T::ONE / s;
-                    (0..len).for_each(|l| out[at(l)] = (xs[at(l)] - m).exp() * inv)
+                    (0..len).for_each(|l| out[at(l)] *= inv)
                 }
                 1 => {
                     let lse = m + s.ln();

@@ -99,22 +99,23 @@ impl<T: Float> Optimizer<T> for Adam<T> {
             let step_size = T::from_f64(lr / bc1);
             let (tb1, tb2) = (T::from_f64(b1), T::from_f64(b2));
             let (ob1, ob2) = (T::from_f64(1.0 - b1), T::from_f64(1.0 - b2));
-            let (teps, tbc2, twd) = (T::from_f64(eps), T::from_f64(bc2_sqrt), T::from_f64(wd));
-            let decay = T::from_f64(1.0 - lr * wd);
+            let teps = T::from_f64(eps);
+            let inv_bc2 = T::from_f64(1.0 / bc2_sqrt);
+            // L2 (PyTorch Adam) adds λθ to the gradient; AdamW decays θ directly instead.
+            // Both are hoisted so the update loop below is branch-free and vectorises.
+            let l2 = T::from_f64(if decoupled { 0.0 } else { wd });
+            let theta = p.value.data_mut();
+            if decoupled && wd != 0.0 {
+                let decay = T::from_f64(1.0 - lr * wd);
+                theta.iter_mut().for_each(|th| *th *= decay); // θ ← θ(1 − lr·λ)
+            }
             let (m, v) = (ms[i].data_mut(), vs[i].data_mut());
-            for (((th, &gr), m), v) in p.value.data_mut().iter_mut().zip(g.data()).zip(m).zip(v) {
-                let gr = if wd != 0.0 && !decoupled {
-                    gr + twd * *th
-                } else {
-                    gr
-                };
-                if wd != 0.0 && decoupled {
-                    *th *= decay; // θ ← θ(1 − lr·λ)
-                }
+            for (((th, &gr), m), v) in theta.iter_mut().zip(g.data()).zip(m).zip(v) {
+                let gr = gr + l2 * *th;
                 *m = tb1 * *m + ob1 * gr; // m ← β₁m + (1 − β₁)g
                 *v = tb2 * *v + ob2 * gr * gr; // v ← β₂v + (1 − β₂)g²
                 // θ ← θ − lr/(1 − β₁^t) · m / (√v/√(1 − β₂^t) + ε)   (eps outside the sqrt)
-                *th -= step_size * *m / (v.sqrt() / tbc2 + teps);
+                *th -= step_size * *m / (v.sqrt() * inv_bc2 + teps);
             }
         });
     }
