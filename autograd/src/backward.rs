@@ -560,11 +560,18 @@ fn backward_node<T: Float>(
             let d = sx.last().max(1);
             let (xd, gd) = (data(x), data(gamma));
             let inv_d = T::ONE / T::from_usize(d);
-            if need(x) {
-                let (dst, fresh) = store.slot(x, sx);
-                let rows = xd.chunks_exact(d).zip(g.chunks_exact(d));
-                for ((row, gr), dr) in rows.zip(dst.chunks_exact_mut(d)) {
-                    let (mean, rstd) = row_stats(row, eps);
+            // one pass per row: its statistics, then dx, and dγ accumulated on the way
+            let mut dgamma = need(gamma).then(|| Tensor::<T>::zeros([d]));
+            let mut dx = need(x).then(|| store.slot(x, sx));
+            let rows = xd.chunks_exact(d).zip(g.chunks_exact(d)).enumerate();
+            for (r, (row, gr)) in rows {
+                let (mean, rstd) = row_stats(row, eps);
+                if let Some(dg) = dgamma.as_mut() {
+                    for ((o, &v), &gy) in dg.data_mut().iter_mut().zip(row).zip(gr) {
+                        *o += gy * (v - mean) * rstd;
+                    }
+                }
+                if let Some((dst, fresh)) = dx.as_mut() {
                     let (mut m1, mut m2) = (T::ZERO, T::ZERO);
                     for ((&v, &gy), &ga) in row.iter().zip(gr).zip(gd) {
                         let dxh = gy * ga;
@@ -572,20 +579,16 @@ fn backward_node<T: Float>(
                         m2 += dxh * (v - mean) * rstd;
                     }
                     let (m1, m2) = (m1 * inv_d, m2 * inv_d);
+                    let dr = &mut dst[r * d..(r + 1) * d];
                     for (((o, &v), &gy), &ga) in dr.iter_mut().zip(row).zip(gr).zip(gd) {
                         let val = rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
-                        if fresh { *o = val } else { *o += val }
+                        if *fresh { *o = val } else { *o += val }
                     }
                 }
             }
-            if need(gamma) {
-                let dst = store.slot_zeroed(gamma, shape(gamma));
-                for (row, gr) in xd.chunks_exact(d).zip(g.chunks_exact(d)) {
-                    let (mean, rstd) = row_stats(row, eps);
-                    for ((o, &v), &gy) in dst.iter_mut().zip(row).zip(gr) {
-                        *o += gy * (v - mean) * rstd;
-                    }
-                }
+            drop(dx);
+            if let Some(dg) = dgamma {
+                store.give(gamma, dg);
             }
             if need(beta) {
                 let dst = store.slot_zeroed(beta, shape(beta));

@@ -326,3 +326,21 @@ fn parameter_clone_gets_a_fresh_id() {
     assert_ne!(p.id(), q.id());
     assert_eq!(p.value, q.value);
 }
+
+#[test]
+fn f32_exp_kernel_is_accurate_over_its_range() {
+    use autograd::Float;
+    let mut worst = 0f64;
+    for i in 0..400_000 {
+        let x = -87.0f32 + i as f32 * (175.0 / 400_000.0);
+        if x > 88.5 {
+            break;
+        }
+        let (a, b) = (x.exp_kernel() as f64, (x as f64).exp());
+        worst = worst.max(((a - b) / b).abs());
+    }
+    assert!(worst < 3e-7, "worst relative error {worst:e}");
+    assert_eq!(f32::NEG_INFINITY.exp_kernel(), 0.0);
+    assert_eq!((-1000.0f32).exp_kernel(), 0.0);
+    assert_eq!(0.0f32.exp_kernel(), 1.0);
+}

@@ -31,7 +31,7 @@ pub(crate) fn permute_copy<T: Float>(
                     if accumulate {
                         d.iter_mut().zip(s).for_each(|(d, &s)| *d += s);
                     } else {
-                        d.copy_from_slice(s);
+                        copy_short(d, s);
                     }
                     o += run;
                 }
@@ -55,6 +55,23 @@ pub(crate) fn permute_copy<T: Float>(
                 }
             }
         }
+    }
+}
+
+/// Copies a short run without a `memcpy` call: the runs here are a head's width (~32
+/// elements), where the call costs more than the copy. Fixed 8-element blocks compile to
+/// plain vector moves.
+#[inline]
+pub(crate) fn copy_short<T: Float>(d: &mut [T], s: &[T]) {
+    let mut dc = d.chunks_exact_mut(8);
+    let mut sc = s.chunks_exact(8);
+    for (d8, s8) in (&mut dc).zip(&mut sc) {
+        let s8: &[T; 8] = s8.try_into().unwrap();
+        let d8: &mut [T; 8] = d8.try_into().unwrap();
+        *d8 = *s8;
+    }
+    for (d, &s) in dc.into_remainder().iter_mut().zip(sc.remainder()) {
+        *d = s;
     }
 }
 

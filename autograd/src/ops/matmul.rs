@@ -87,7 +87,7 @@ impl<'a, T: Float> Graph<'a, T> {
         let accumulate = if let Some(b) = b {
             let bias = self.data(b);
             for row in out.chunks_exact_mut(d_out.max(1)) {
-                row.copy_from_slice(bias);
+                crate::ops_support::copy_short(row, bias);
             }
             true
         } else {

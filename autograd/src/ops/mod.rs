@@ -14,5 +14,5 @@ pub(crate) mod fused_support {
     pub(crate) use super::fused::row_stats;
 }
 pub(crate) mod index_support {
-    pub(crate) use super::index::{invert_perm, permute_copy};
+    pub(crate) use super::index::{copy_short, invert_perm, permute_copy};
 }

@@ -184,7 +184,7 @@ impl<'a, T: Float> Graph<'a, T> {
             if which == 0 {
                 // softmax: keep each e^{x−m} in the output, then normalise (one exp per element)
                 for l in 0..len {
-                    let e = (xs[at(l)] - m).exp();
+                    let e = (xs[at(l)] - m).exp_kernel();
                     out[at(l)] = e;
                     s += e;
                 }
