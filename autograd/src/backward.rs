@@ -586,7 +586,6 @@ fn backward_node<T: Float>(
                     }
                 }
             }
-            drop(dx);
             if let Some(dg) = dgamma {
                 store.give(gamma, dg);
             }
