@@ -35,8 +35,3 @@ pub use kernels::matmul::set_matmul_parallel_threshold;
 pub use param::{Param, ParamId};
 pub use shape::{MAX_RANK, Shape, broadcast_shapes};
 pub use tensor::Tensor;
-
-/// The README's usage example, compiled and run as a doctest so it cannot go stale.
-#[cfg(doctest)]
-#[doc = include_str!("../../README.md")]
-mod readme_example {}

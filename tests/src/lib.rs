@@ -307,3 +307,8 @@ where
         "{name}: max relative error {err:.3e} > {TOLERANCE:e}"
     );
 }
+
+/// The README's code examples, compiled and run as doctests so they cannot go stale.
+#[cfg(doctest)]
+#[doc = include_str!("../../README.md")]
+mod readme_examples {}
