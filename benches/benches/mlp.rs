@@ -10,7 +10,7 @@
 //! (plain SGD, the same step) and ../shared/baselines/bench_mlp.py (Adam).
 
 use autograd::{Graph, Param, Tensor};
-use delayrl_benches::{bench, report};
+use delayrl_benches::{bench, repeats_arg, report};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
@@ -53,13 +53,7 @@ fn train_flops(sizes: &[usize], batch: usize) -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let repeats = args
-        .iter()
-        .position(|a| a == "--repeats")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(15);
+    let repeats = repeats_arg();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
     for (name, sizes, batch) in [
         ("sac", vec![17, 256, 256, 6], 256),

@@ -8,7 +8,7 @@
 //!     cargo bench -p delayrl-benches --bench nn [-- --repeats 15]
 
 use autograd::{Graph, Tensor};
-use delayrl_benches::{bench, report};
+use delayrl_benches::{bench, repeats_arg, report};
 use nn::optim::{Adam, AdamConfig, Optimizer};
 use nn::{Activation, AttentionMask, BlockConfig, EncoderBlock, Mlp, MlpConfig};
 use rand::rngs::Xoshiro256PlusPlus;
@@ -16,13 +16,7 @@ use rand::{RngExt, SeedableRng};
 use serde_json::json;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let repeats = args
-        .iter()
-        .position(|a| a == "--repeats")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(15);
+    let repeats = repeats_arg();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
     for (name, sizes, batch) in [
         ("sac", vec![17, 256, 256, 6], 256),

@@ -69,6 +69,16 @@ pub fn bench(name: &str, repeats: usize, sample_s: f64, mut f: impl FnMut()) -> 
     }
 }
 
+/// `--repeats N` from the command line (default 15), as the baseline scripts take it.
+pub fn repeats_arg() -> usize {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--repeats")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(15)
+}
+
 /// Prints one human line and one JSON line per result.
 pub fn report(stats: &Stats, extra: serde_json::Value) {
     eprintln!(

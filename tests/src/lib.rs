@@ -61,6 +61,28 @@ pub fn distinct(rng: &mut Xoshiro256PlusPlus, dims: &[usize]) -> Tensor<f64> {
     Tensor::from_vec(dims, vals)
 }
 
+/// The fourth-order central difference of `f` at 0 with step `h`.
+fn five_point(mut f: impl FnMut(f64) -> f64, h: f64) -> f64 {
+    (-f(2.0 * h) + 8.0 * f(h) - 8.0 * f(-h) + f(-2.0 * h)) / (12.0 * h)
+}
+
+/// Gradients of the `input` leaves, zeros where none arrived.
+fn input_grads(
+    grads: &autograd::Grads<f64>,
+    vars: &[Var],
+    inputs: &[Tensor<f64>],
+) -> Vec<Tensor<f64>> {
+    vars.iter()
+        .zip(inputs)
+        .map(|(&v, x)| {
+            grads
+                .of_input(v)
+                .cloned()
+                .unwrap_or_else(|| Tensor::zeros(x.shape()))
+        })
+        .collect()
+}
+
 /// What a check found.
 #[derive(Debug, Clone)]
 pub struct GradReport {
@@ -107,15 +129,7 @@ where
             g.sum(p)
         };
         let grads = g.backward(loss);
-        vars.iter()
-            .zip(inputs)
-            .map(|(&v, x)| {
-                grads
-                    .of_input(v)
-                    .cloned()
-                    .unwrap_or_else(|| Tensor::zeros(x.shape()))
-            })
-            .collect()
+        input_grads(&grads, &vars, inputs)
     };
 
     let mut report = GradReport {
@@ -139,7 +153,7 @@ where
                 v
             };
             let h = STEP;
-            let num = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+            let num = five_point(&mut at, h);
             let ana = a.data()[e];
             let err = (ana - num).abs() / ana.abs().max(num.abs()).max(1.0);
             // a NaN gradient must fail: it is recorded as an infinite error
@@ -218,16 +232,7 @@ where
                     .unwrap_or_else(|| Tensor::zeros(p.value.shape())),
             )
         });
-        let ig = vars
-            .iter()
-            .zip(inputs)
-            .map(|(&v, x)| {
-                grads
-                    .of_input(v)
-                    .cloned()
-                    .unwrap_or_else(|| Tensor::zeros(x.shape()))
-            })
-            .collect();
+        let ig = input_grads(&grads, &vars, inputs);
         (pg, ig)
     };
     let rel = |a: f64, n: f64| {
@@ -273,7 +278,7 @@ where
             });
             s
         };
-        let numeric = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+        let numeric = five_point(&mut at, h);
         worst = worst.max(rel(analytic, numeric));
     }
     // elementwise checks of the inputs
@@ -287,7 +292,7 @@ where
                 xs[k].data_mut()[e] = x0;
                 v
             };
-            let numeric = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+            let numeric = five_point(&mut at, h);
             worst = worst.max(rel(a.data()[e], numeric));
         }
     }
