@@ -1,1 +1,13 @@
+//! Pure-Rust environments that match their reference implementations exactly, in the
+//! Gymnasium API shape (see [`core`]).
 #![forbid(unsafe_code)]
+
+pub mod acrobot;
+pub mod classic;
+pub mod core;
+pub mod math;
+
+pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
+pub use classic::cartpole::{CartPole, CartPoleConfig, Integrator};
+pub use classic::pendulum::{Pendulum, PendulumConfig};
+pub use core::{Action, Env, EnvError, Space, Step};
