@@ -227,4 +227,8 @@ impl Env for Acrobot {
     fn max_episode_steps(&self) -> Option<usize> {
         self.cfg.max_episode_steps
     }
+    /// Action 1: zero torque.
+    fn noop_action(&self) -> Option<Action> {
+        Some(Action::Discrete(1))
+    }
 }

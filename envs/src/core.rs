@@ -123,6 +123,14 @@ pub trait Env: Send {
     fn set_state(&mut self, state: &[f64]) -> Result<(), EnvError>;
     /// The registered time limit, if any.
     fn max_episode_steps(&self) -> Option<usize>;
+    /// The action that does nothing, if the env has one (zero torque). Used by the delay
+    /// layer's no-op warm-up; defaults to zeros for a box and none for a discrete space.
+    fn noop_action(&self) -> Option<Action> {
+        match self.action_space() {
+            Space::Box { low, .. } => Some(Action::F32(vec![0.0; low.len()])),
+            Space::Discrete(_) => None,
+        }
+    }
 }
 
 /// Gymnasium's `TimeLimit` plus the episode-over guard, shared by every env.

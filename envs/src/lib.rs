@@ -5,9 +5,13 @@
 pub mod acrobot;
 pub mod classic;
 pub mod core;
+pub mod delay;
 pub mod math;
 
 pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 pub use classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 pub use classic::pendulum::{Pendulum, PendulumConfig};
 pub use core::{Action, Env, EnvError, Space, Step};
+pub use delay::{
+    AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
+};

@@ -1,0 +1,388 @@
+//! Constant observation and action delays over any `Env` (see the module docs for the
+//! time conventions).
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+
+use crate::core::{Action, Env, EnvError, Space, check_continuous, discrete_action};
+
+/// How a delayed episode starts, before the history is real (the papers differ; record the
+/// choice with the run).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StartPolicy {
+    /// AD-RL, VDPO baselines: the missing past actions are uniform random actions (the last Δa
+    /// of them are really applied) and ŝ_{t−Δ} := s₀ for t < Δ.
+    RandomPad,
+    /// BPQL: the wrapper itself executes the no-op action for the first Δ decisions, returns
+    /// nothing from them, and hands over once the history is real.
+    NoOpWarmup,
+    /// VDPO/DFBT transformers: the missing past actions are zero vectors with `mask = false`
+    /// (the no-op, or a random action where there is none, is what the action queue applies).
+    Masked,
+}
+
+#[derive(Clone, Debug)]
+pub struct DelayConfig {
+    /// Δo: steps between a state and its arrival.
+    pub obs_delay: usize,
+    /// Δa: steps between sending an action and its application.
+    pub action_delay: usize,
+    pub start: StartPolicy,
+    /// Δτ < Δ: also build AD-RL's auxiliary views from the same index in each transition.
+    pub aux_delay: Option<usize>,
+}
+
+impl DelayConfig {
+    /// A constant observation delay with random padding.
+    pub fn observation(delay: usize) -> Self {
+        DelayConfig {
+            obs_delay: delay,
+            action_delay: 0,
+            start: StartPolicy::RandomPad,
+            aux_delay: None,
+        }
+    }
+    /// Δ = Δo + Δa.
+    pub fn total(&self) -> usize {
+        self.obs_delay + self.action_delay
+    }
+}
+
+/// What the delayed agent may see at decision `t`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentView {
+    pub t: usize,
+    /// ŝ_{t−Δ}, the newest state that has arrived (s₀ before any has).
+    pub observed: Vec<f32>,
+    /// a_{t−Δ}, …, a_{t−1}, each encoded (one-hot for a discrete space), oldest first.
+    pub actions: Vec<f32>,
+    /// For each of the Δ action slots: is it a real past action (false only for `Masked`
+    /// padding)?
+    pub mask: Vec<bool>,
+    /// The delay of `observed` (constant here; the stochastic modes expose the current one).
+    pub delay: usize,
+}
+
+impl AgentView {
+    /// The augmented state x_t, flattened: the state, then the actions oldest to newest.
+    pub fn augmented(&self) -> Vec<f32> {
+        let mut x = Vec::with_capacity(self.observed.len() + self.actions.len());
+        x.extend_from_slice(&self.observed);
+        x.extend_from_slice(&self.actions);
+        x
+    }
+}
+
+/// A true transition of decision `decision`, released to the learner once its next state has
+/// arrived. Never give it to the acting policy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HindsightTransition {
+    pub decision: usize,
+    /// ŝ_d, the true state when a_d was applied.
+    pub state: Vec<f32>,
+    pub action: Action,
+    pub reward: f64,
+    /// ŝ_{d+1}.
+    pub next_state: Vec<f32>,
+    pub terminated: bool,
+    pub truncated: bool,
+    /// x_d and x_{d+1}, the agent's augmented states around the decision.
+    pub view: Vec<f32>,
+    pub next_view: Vec<f32>,
+    /// x^τ_d and x^τ_{d+1} with the auxiliary delay, if configured.
+    pub aux_view: Option<Vec<f32>>,
+    pub aux_next_view: Option<Vec<f32>>,
+}
+
+/// One delayed step as the agent experiences it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DelayedStep {
+    pub view: AgentView,
+    /// The reward of the transition that produced `view.observed` (0 while padding).
+    pub reward: f64,
+    /// The true termination, arriving with its state.
+    pub terminated: bool,
+    pub truncated: bool,
+    /// The learner's transition released at this step, if any.
+    pub hindsight: Option<HindsightTransition>,
+}
+
+/// An env with constant observation and action delays.
+pub struct DelayedEnv {
+    env: Box<dyn Env>,
+    cfg: DelayConfig,
+    name: String,
+    action_space: Space,
+    rng: Xoshiro256PlusPlus,
+    /// s_0, s_1, … as observed from the env (env time).
+    states: Vec<Vec<f32>>,
+    /// r_k and (terminated, truncated) of env step k.
+    rewards: Vec<f64>,
+    flags: Vec<(bool, bool)>,
+    /// Actions applied at env steps 0, 1, …
+    applied: Vec<Action>,
+    /// The Δ start actions standing for decisions −Δ, …, −1.
+    pad: Vec<Action>,
+    /// Actions sent at decisions 0, 1, …
+    sent: Vec<Action>,
+    t: usize,
+    /// The first decision the agent takes itself (Δ after a no-op warm-up).
+    first_decision: usize,
+    episode_over: bool,
+}
+
+impl DelayedEnv {
+    pub fn new(env: Box<dyn Env>, cfg: DelayConfig) -> Result<Self, EnvError> {
+        let name = format!(
+            "{} (delay {}+{})",
+            env.name(),
+            cfg.obs_delay,
+            cfg.action_delay
+        );
+        let bad = |m: String| {
+            Err(EnvError::InvalidConfig {
+                env: name.clone(),
+                message: m,
+            })
+        };
+        if let Some(tau) = cfg.aux_delay
+            && tau >= cfg.total().max(1)
+        {
+            return bad(format!(
+                "auxiliary delay {tau} must be smaller than the delay {}",
+                cfg.total()
+            ));
+        }
+        if cfg.start == StartPolicy::NoOpWarmup && env.noop_action().is_none() && cfg.total() > 0 {
+            return bad(format!(
+                "{} has no no-op action, so it cannot start with a no-op warm-up",
+                env.name()
+            ));
+        }
+        let action_space = env.action_space();
+        Ok(DelayedEnv {
+            env,
+            cfg,
+            name,
+            action_space,
+            rng: Xoshiro256PlusPlus::seed_from_u64(0),
+            states: Vec::new(),
+            rewards: Vec::new(),
+            flags: Vec::new(),
+            applied: Vec::new(),
+            pad: Vec::new(),
+            sent: Vec::new(),
+            t: 0,
+            first_decision: 0,
+            episode_over: true,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    pub fn config(&self) -> &DelayConfig {
+        &self.cfg
+    }
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+    pub fn inner(&self) -> &dyn Env {
+        self.env.as_ref()
+    }
+    /// Length of one encoded action (`|A|` one-hot for discrete).
+    pub fn action_encoding_dim(&self) -> usize {
+        match &self.action_space {
+            Space::Discrete(n) => *n,
+            Space::Box { low, .. } => low.len(),
+        }
+    }
+    /// dim x_t = |S| + Δ·|A|.
+    pub fn augmented_dim(&self) -> usize {
+        self.env.observation_space().dim() + self.cfg.total() * self.action_encoding_dim()
+    }
+
+    fn random_action(&mut self) -> Action {
+        match &self.action_space {
+            Space::Discrete(n) => Action::Discrete(self.rng.random_range(0..*n)),
+            Space::Box { low, high } => Action::F32(
+                low.iter()
+                    .zip(high)
+                    .map(|(&l, &h)| self.rng.random_range(l..h) as f32)
+                    .collect(),
+            ),
+        }
+    }
+
+    fn encode(&self, a: &Action, out: &mut Vec<f32>) {
+        match (a, &self.action_space) {
+            (Action::Discrete(i), Space::Discrete(n)) => {
+                out.extend((0..*n).map(|k| if k == *i { 1.0 } else { 0.0 }))
+            }
+            (a, _) => out.extend(a.to_f64().iter().map(|&v| v as f32)),
+        }
+    }
+
+    /// The action of decision `d` (negative: a start action).
+    fn action_at(&self, d: isize) -> &Action {
+        let delta = self.cfg.total() as isize;
+        if d < 0 {
+            &self.pad[(d + delta) as usize]
+        } else {
+            &self.sent[d as usize]
+        }
+    }
+
+    /// ŝ_j = s_{j+Δa}, clamped into the history (s₀ stands for negative indices).
+    fn effective_state(&self, j: isize) -> &[f32] {
+        let k = (j + self.cfg.action_delay as isize).max(0) as usize;
+        &self.states[k.min(self.states.len() - 1)]
+    }
+
+    /// x_t with delay `delay` (Δ for the agent, Δτ for the auxiliary view): state ŝ_{t−delay}
+    /// and the actions of decisions t−delay … t−1.
+    fn view_at(&self, t: usize, delay: usize) -> AgentView {
+        let t = t as isize;
+        let dl = delay as isize;
+        let mut actions = Vec::with_capacity(delay * self.action_encoding_dim());
+        let mut mask = Vec::with_capacity(delay);
+        for d in t - dl..t {
+            let padding = d < 0 && self.cfg.start == StartPolicy::Masked;
+            if padding {
+                actions.extend(std::iter::repeat_n(0.0, self.action_encoding_dim()));
+            } else {
+                self.encode(self.action_at(d), &mut actions);
+            }
+            mask.push(!padding);
+        }
+        AgentView {
+            t: t as usize,
+            observed: self.effective_state(t - dl).to_vec(),
+            actions,
+            mask,
+            delay,
+        }
+    }
+
+    /// Starts an episode and returns the agent's first view.
+    pub fn reset(&mut self, seed: Option<u64>) -> AgentView {
+        if let Some(s) = seed {
+            self.rng = Xoshiro256PlusPlus::seed_from_u64(s ^ 0xD1B5_4A32_D192_ED03);
+        }
+        let s0 = self.env.reset(seed);
+        self.states = vec![s0];
+        self.rewards.clear();
+        self.flags.clear();
+        self.applied.clear();
+        self.sent.clear();
+        self.t = 0;
+        self.episode_over = false;
+        let delta = self.cfg.total();
+        let noop = self.env.noop_action();
+        self.pad = (0..delta)
+            .map(|_| match (self.cfg.start, &noop) {
+                (StartPolicy::NoOpWarmup, Some(a)) => a.clone(),
+                (StartPolicy::Masked, Some(a)) => a.clone(),
+                _ => self.random_action(),
+            })
+            .collect();
+        self.first_decision = 0;
+        if self.cfg.start == StartPolicy::NoOpWarmup && delta > 0 {
+            let noop = noop.expect("checked in new");
+            for _ in 0..delta {
+                // warm-up decisions are real steps, but nothing of them is handed out
+                if self.step(&noop).is_err() || self.episode_over {
+                    break;
+                }
+            }
+            self.first_decision = self.t;
+        }
+        self.view_at(self.t, delta)
+    }
+
+    fn validate(&self, a: &Action) -> Result<(), EnvError> {
+        match &self.action_space {
+            Space::Discrete(n) => discrete_action(&self.name, a, *n).map(|_| ()),
+            Space::Box { low, .. } => check_continuous(&self.name, a, low.len()),
+        }
+    }
+
+    /// Sends `action` at the current decision; returns what the agent receives next.
+    pub fn step(&mut self, action: &Action) -> Result<DelayedStep, EnvError> {
+        if self.episode_over {
+            return Err(EnvError::NeedsReset {
+                env: self.name.clone(),
+            });
+        }
+        self.validate(action)?;
+        let (delta, dobs) = (self.cfg.total(), self.cfg.obs_delay);
+        self.sent.push(action.clone());
+        let env_done = self.flags.last().is_some_and(|&(d, tr)| d || tr);
+        if !env_done {
+            // the action applied now was sent Δa decisions ago (a start action before that)
+            let k = self.applied.len() as isize;
+            let a = self.action_at(k - self.cfg.action_delay as isize).clone();
+            let step = match self.env.step(&a) {
+                Ok(s) => s,
+                Err(e) => {
+                    self.sent.pop();
+                    return Err(e);
+                }
+            };
+            self.applied.push(a);
+            self.states.push(step.obs);
+            self.rewards.push(step.reward);
+            self.flags.push((step.terminated, step.truncated));
+        }
+        self.t += 1;
+        let t = self.t;
+        // what arrives now: the state of env step t − Δo, with its transition's reward and flags
+        let (reward, terminated, truncated) = match t.checked_sub(dobs + 1) {
+            Some(k) if k < self.rewards.len() => {
+                (self.rewards[k], self.flags[k].0, self.flags[k].1)
+            }
+            _ => (0.0, false, false),
+        };
+        if terminated || truncated {
+            self.episode_over = true;
+        }
+        let hindsight = t
+            .checked_sub(delta + 1)
+            .filter(|&d| d >= self.first_decision)
+            .and_then(|d| self.transition(d));
+        Ok(DelayedStep {
+            view: self.view_at(t, delta),
+            reward,
+            terminated,
+            truncated,
+            hindsight,
+        })
+    }
+
+    /// The true transition of decision `d` (env step d + Δa), if it happened.
+    fn transition(&self, d: usize) -> Option<HindsightTransition> {
+        let k = d + self.cfg.action_delay;
+        if k >= self.rewards.len() {
+            return None;
+        }
+        let delta = self.cfg.total();
+        let aux = |t: usize| {
+            self.cfg
+                .aux_delay
+                .map(|tau| self.view_at(t, tau).augmented())
+        };
+        Some(HindsightTransition {
+            decision: d,
+            state: self.states[k].clone(),
+            action: self.applied[k].clone(),
+            reward: self.rewards[k],
+            next_state: self.states[k + 1].clone(),
+            terminated: self.flags[k].0,
+            truncated: self.flags[k].1,
+            view: self.view_at(d, delta).augmented(),
+            next_view: self.view_at(d + 1, delta).augmented(),
+            aux_view: aux(d),
+            aux_next_view: aux(d + 1),
+        })
+    }
+}
