@@ -6,6 +6,7 @@ pub mod acrobot;
 pub mod classic;
 pub mod core;
 pub mod delay;
+pub mod lqr;
 pub mod math;
 
 pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
@@ -15,3 +16,4 @@ pub use core::{Action, Env, EnvError, Space, Step};
 pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
 };
+pub use lqr::{Lqr, LqrConfig, LqrSolution};
