@@ -8,6 +8,8 @@ pub mod core;
 pub mod delay;
 pub mod lqr;
 pub mod math;
+pub mod registry;
+pub mod vec_env;
 
 pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 pub use classic::cartpole::{CartPole, CartPoleConfig, Integrator};
@@ -17,3 +19,5 @@ pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
 };
 pub use lqr::{Lqr, LqrConfig, LqrSolution};
+pub use registry::{EnvSpec, catalogue};
+pub use vec_env::{VecEnv, VecStep};

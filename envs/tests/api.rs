@@ -234,3 +234,52 @@ fn spaces() {
     );
     assert_eq!(pend.max_episode_steps(), Some(200));
 }
+
+#[test]
+fn env_specs_parse_build_and_reject_bad_options() {
+    use envs::{EnvSpec, StartPolicy, VecEnv};
+    let s = EnvSpec::parse("acrobot:variant=nips,delay=5,start=noop").unwrap();
+    assert_eq!(
+        (s.delay.obs_delay, s.delay.start),
+        (5, StartPolicy::NoOpWarmup)
+    );
+    assert_eq!(s.build_env().unwrap().name(), "Acrobot-v1 (nips)");
+    assert_eq!(s.build_delayed().unwrap().augmented_dim(), 6 + 5 * 3);
+    assert_eq!(
+        EnvSpec::parse("pendulum:max_steps=7")
+            .unwrap()
+            .build_env()
+            .unwrap()
+            .max_episode_steps(),
+        Some(7)
+    );
+    assert_eq!(
+        EnvSpec::parse("lqr:system=random,n=5,m=3")
+            .unwrap()
+            .build_env()
+            .unwrap()
+            .observation_space()
+            .dim(),
+        5
+    );
+    let err = |spec: &str| {
+        EnvSpec::parse(spec)
+            .and_then(|s| s.build_env().map(|_| ()))
+            .unwrap_err()
+            .to_string()
+    };
+    assert!(err("walker").contains("unknown environment `walker` (known: acrobot"));
+    assert!(err("cartpole:colour=red").contains("unknown option `colour` for cartpole (options: integrator, sutton_barto, max_steps, delay, action_delay, start)"));
+    assert!(err("pendulum:delay=x").contains("option delay: `x` is not a whole number"));
+    assert!(err("acrobot:variant=weird").contains("option variant: `weird` is not book or nips"));
+    assert!(err("cartpole:max_steps").contains("is not key=value"));
+    // the vectorised form: per-copy seeds, same results sequential or parallel
+    let make = |_| EnvSpec::parse("cartpole").unwrap().build_env().unwrap();
+    let (mut a, mut b) = (VecEnv::new(16, make), VecEnv::new(16, make).sequential());
+    assert_eq!(a.reset(3), b.reset(3));
+    let actions: Vec<Action> = (0..16).map(|i| Action::Discrete(i % 2)).collect();
+    for _ in 0..60 {
+        assert_eq!(a.step(&actions).unwrap(), b.step(&actions).unwrap());
+    }
+    assert!(a.step(&actions[..3]).is_err());
+}

@@ -21,7 +21,7 @@ pub enum StartPolicy {
     Masked,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct DelayConfig {
     /// Δo: steps between a state and its arrival.
     pub obs_delay: usize,

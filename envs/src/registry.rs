@@ -1,0 +1,277 @@
+//! Environments by name, with options written `name:key=value,…` everywhere in the CLI
+//! (e.g. `acrobot:variant=nips`, `pendulum:delay=5`, `lqr:system=random,n=6`). Every env
+//! accepts the delay options `delay` (observation delay), `action_delay` and
+//! `start=random|noop|masked`; an unknown name or option, or a bad value, is a clear error.
+
+use crate::acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
+use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
+use crate::classic::pendulum::{Pendulum, PendulumConfig};
+use crate::core::{Env, EnvError};
+use crate::delay::{DelayConfig, DelayedEnv, StartPolicy};
+use crate::lqr::{Lqr, LqrConfig};
+
+/// One documented option of an env.
+#[derive(Clone, Debug)]
+pub struct EnvOption {
+    pub key: &'static str,
+    pub default: &'static str,
+    pub doc: &'static str,
+}
+
+/// A registered environment.
+#[derive(Clone, Debug)]
+pub struct EnvInfo {
+    pub name: &'static str,
+    pub summary: &'static str,
+    pub options: Vec<EnvOption>,
+}
+
+const fn opt(key: &'static str, default: &'static str, doc: &'static str) -> EnvOption {
+    EnvOption { key, default, doc }
+}
+
+/// The delay options every env takes.
+pub fn delay_options() -> Vec<EnvOption> {
+    vec![
+        opt("delay", "0", "observation delay Δo in steps"),
+        opt("action_delay", "0", "action delay Δa in steps"),
+        opt(
+            "start",
+            "random",
+            "episode start: random (pad with random actions) | noop (no-op warm-up) | masked",
+        ),
+    ]
+}
+
+/// Every registered environment with its options.
+pub fn catalogue() -> Vec<EnvInfo> {
+    vec![
+        EnvInfo {
+            name: "acrobot",
+            summary: "Acrobot-v1 (Gymnasium-exact): swing a two-link arm up, 3 torques, 500 steps",
+            options: vec![
+                opt("variant", "book", "equations: book | nips"),
+                opt(
+                    "torque_noise",
+                    "0",
+                    "uniform torque noise ±value per step (stochastic Acrobot)",
+                ),
+                opt("max_steps", "500", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "acrobot-nips",
+            summary: "Acrobot-v1 with the NIPS-paper equations (same as acrobot:variant=nips)",
+            options: vec![
+                opt("torque_noise", "0", "uniform torque noise ±value per step"),
+                opt("max_steps", "500", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "cartpole",
+            summary: "CartPole-v1 (Gymnasium-exact): balance a pole, 2 pushes, 500 steps",
+            options: vec![
+                opt("integrator", "euler", "euler | semi-implicit"),
+                opt(
+                    "sutton_barto",
+                    "false",
+                    "reward 0 per step and −1 on failure instead of +1 per step",
+                ),
+                opt("max_steps", "500", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "pendulum",
+            summary: "Pendulum-v1 (Gymnasium-exact): swing up a pendulum, torque in [−2, 2] (clipped), 200 steps",
+            options: vec![
+                opt("g", "10.0", "gravity"),
+                opt("max_steps", "200", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "lqr",
+            summary: "linear-quadratic regulator (ARS paper), with its Riccati optimum",
+            options: vec![
+                opt(
+                    "system",
+                    "dean",
+                    "dean (the ARS paper's 3-state system) | random",
+                ),
+                opt("n", "4", "states of a random system"),
+                opt("m", "2", "inputs of a random system"),
+                opt("rho", "1.2", "spectral radius of a random system's A"),
+                opt("seed", "0", "seed of a random system"),
+                opt("noise", "1.0", "noise std"),
+                opt("horizon", "300", "episode length"),
+            ],
+        },
+    ]
+}
+
+/// A parsed `name:key=value,…`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvSpec {
+    pub name: String,
+    pub options: Vec<(String, String)>,
+    pub delay: DelayConfig,
+}
+
+fn config_error(spec: &str, msg: String) -> EnvError {
+    EnvError::InvalidConfig {
+        env: spec.to_string(),
+        message: msg,
+    }
+}
+
+impl EnvSpec {
+    pub fn parse(spec: &str) -> Result<Self, EnvError> {
+        let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
+        let info = catalogue()
+            .into_iter()
+            .find(|i| i.name == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = catalogue().iter().map(|i| i.name).collect();
+                config_error(
+                    spec,
+                    format!("unknown environment `{name}` (known: {})", names.join(", ")),
+                )
+            })?;
+        let mut options = Vec::new();
+        let mut delay = DelayConfig::observation(0);
+        for kv in rest.split(',').filter(|s| !s.is_empty()) {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| config_error(spec, format!("option `{kv}` is not key=value")))?;
+            let parse_usize = |v: &str| {
+                v.parse::<usize>().map_err(|_| {
+                    config_error(spec, format!("option {k}: `{v}` is not a whole number"))
+                })
+            };
+            match k {
+                "delay" => delay.obs_delay = parse_usize(v)?,
+                "action_delay" => delay.action_delay = parse_usize(v)?,
+                "start" => {
+                    delay.start = match v {
+                        "random" => StartPolicy::RandomPad,
+                        "noop" => StartPolicy::NoOpWarmup,
+                        "masked" => StartPolicy::Masked,
+                        _ => {
+                            return Err(config_error(
+                                spec,
+                                format!("option start: `{v}` is not random, noop or masked"),
+                            ));
+                        }
+                    }
+                }
+                _ if info.options.iter().any(|o| o.key == k) => {
+                    options.push((k.to_string(), v.to_string()))
+                }
+                _ => {
+                    let keys: Vec<&str> = info
+                        .options
+                        .iter()
+                        .map(|o| o.key)
+                        .chain(["delay", "action_delay", "start"])
+                        .collect();
+                    return Err(config_error(
+                        spec,
+                        format!(
+                            "unknown option `{k}` for {name} (options: {})",
+                            keys.join(", ")
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(EnvSpec {
+            name: name.to_string(),
+            options,
+            delay,
+        })
+    }
+
+    fn get<T: std::str::FromStr>(&self, key: &str, default: T) -> Result<T, EnvError> {
+        match self.options.iter().rev().find(|(k, _)| k == key) {
+            None => Ok(default),
+            Some((_, v)) => v
+                .parse()
+                .map_err(|_| config_error(&self.name, format!("option {key}: cannot parse `{v}`"))),
+        }
+    }
+
+    /// The undelayed env.
+    pub fn build_env(&self) -> Result<Box<dyn Env>, EnvError> {
+        let limit =
+            |d: usize| -> Result<Option<usize>, EnvError> { Ok(Some(self.get("max_steps", d)?)) };
+        Ok(match self.name.as_str() {
+            "acrobot" | "acrobot-nips" => {
+                let variant = match (
+                    self.name.as_str(),
+                    self.get("variant", "book".to_string())?.as_str(),
+                ) {
+                    ("acrobot-nips", _) | (_, "nips") => AcrobotVariant::Nips,
+                    (_, "book") => AcrobotVariant::Book,
+                    (_, v) => {
+                        return Err(config_error(
+                            &self.name,
+                            format!("option variant: `{v}` is not book or nips"),
+                        ));
+                    }
+                };
+                let cfg = AcrobotConfig {
+                    variant,
+                    torque_noise_max: self.get("torque_noise", 0.0)?,
+                    max_episode_steps: limit(500)?,
+                };
+                Box::new(Acrobot::new(cfg)?)
+            }
+            "cartpole" => {
+                let integrator = match self.get("integrator", "euler".to_string())?.as_str() {
+                    "euler" => Integrator::Euler,
+                    "semi-implicit" => Integrator::SemiImplicitEuler,
+                    v => {
+                        return Err(config_error(
+                            &self.name,
+                            format!("option integrator: `{v}` is not euler or semi-implicit"),
+                        ));
+                    }
+                };
+                Box::new(CartPole::new(CartPoleConfig {
+                    integrator,
+                    sutton_barto_reward: self.get("sutton_barto", false)?,
+                    max_episode_steps: limit(500)?,
+                }))
+            }
+            "pendulum" => Box::new(Pendulum::new(PendulumConfig {
+                g: self.get("g", 10.0)?,
+                max_episode_steps: limit(200)?,
+            })?),
+            "lqr" => {
+                let mut cfg = match self.get("system", "dean".to_string())?.as_str() {
+                    "dean" => LqrConfig::dean(),
+                    "random" => LqrConfig::random(
+                        self.get("n", 4)?,
+                        self.get("m", 2)?,
+                        self.get("rho", 1.2)?,
+                        self.get("seed", 0)?,
+                    ),
+                    v => {
+                        return Err(config_error(
+                            &self.name,
+                            format!("option system: `{v}` is not dean or random"),
+                        ));
+                    }
+                };
+                cfg.noise_std = self.get("noise", cfg.noise_std)?;
+                cfg.horizon = self.get("horizon", cfg.horizon)?;
+                Box::new(Lqr::new(cfg)?)
+            }
+            other => return Err(config_error(other, "not buildable".into())),
+        })
+    }
+
+    /// The env behind the delay layer (Δ = 0 gives a pass-through wrapper).
+    pub fn build_delayed(&self) -> Result<DelayedEnv, EnvError> {
+        DelayedEnv::new(self.build_env()?, self.delay.clone())
+    }
+}
