@@ -15,6 +15,9 @@ pub struct VecEnv {
     parallel: bool,
 }
 
+/// One copy's step and, if its episode ended, the next episode's first observation.
+type CopyResult = Result<(Step, Option<Vec<f32>>), EnvError>;
+
 /// The result of stepping every copy.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VecStep {
@@ -71,16 +74,15 @@ impl VecEnv {
                 let r = (s.terminated || s.truncated).then(|| e.reset(None));
                 Ok((s, r))
             };
-        let results: Vec<Result<(Step, Option<Vec<f32>>), EnvError>> =
-            if self.parallel && self.envs.len() >= PARALLEL_MIN_COPIES {
-                self.envs
-                    .par_iter_mut()
-                    .zip(actions.par_iter())
-                    .map(one)
-                    .collect()
-            } else {
-                self.envs.iter_mut().zip(actions).map(one).collect()
-            };
+        let results: Vec<CopyResult> = if self.parallel && self.envs.len() >= PARALLEL_MIN_COPIES {
+            self.envs
+                .par_iter_mut()
+                .zip(actions.par_iter())
+                .map(one)
+                .collect()
+        } else {
+            self.envs.iter_mut().zip(actions).map(one).collect()
+        };
         let mut out = VecStep {
             steps: Vec::with_capacity(results.len()),
             reset_obs: Vec::with_capacity(results.len()),
