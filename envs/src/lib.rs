@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod acrobot;
+pub mod check;
 pub mod classic;
 pub mod core;
 pub mod delay;

@@ -1,1 +1,5 @@
+//! Replay, RL algorithms, delayed-RL methods and the `delayrl` command line.
 #![forbid(unsafe_code)]
+
+pub mod demo;
+pub mod rollout;

@@ -1,158 +1,176 @@
-//! The `delayrl` command line.
-//!
-//! With no arguments it runs the built-in demo: a small MLP trained with the autograd engine
-//! on a toy regression (y = sin(x) on [-π, π]), printing the loss as it falls. Later work
-//! replaces the default with a short delayed-RL run.
+//! The `delayrl` command line. With no arguments it runs the built-in demo.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
-use autograd::{Graph, Param, Tensor};
-use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
+use clap::{Parser, Subcommand, ValueEnum};
+use envs::EnvSpec;
+use rl::rollout::{FixedPolicy, run_fixed_policy};
 
-const USAGE: &str = "usage: delayrl            run the built-in demo (MLP regression on sin(x))
-       delayrl demo [--seed S] [--steps N]";
+#[derive(Parser)]
+#[command(
+    name = "delayrl",
+    version,
+    about = "Deep RL with delayed observations and actions, from scratch in Rust"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train a small MLP on sin(x) with the autograd engine and print the loss (the default).
+    Demo {
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: u64,
+    },
+    /// List the environments and their options.
+    List,
+    /// Run a fixed policy and print per-episode return statistics.
+    Rollout {
+        /// Environment spec, `name:key=value,…` (see `delayrl list`).
+        #[arg(long)]
+        env: String,
+        #[arg(long, value_enum)]
+        policy: PolicyArg,
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+        episodes: u64,
+        /// Cut each episode after this many steps.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: Option<u64>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Replay reference files (Gymnasium's recorded data) and report deviations.
+    CheckEnv {
+        #[arg(long, value_parser = ["acrobot", "acrobot-nips", "cartpole", "pendulum", "ib"])]
+        env: String,
+        /// JSONL reference files (single steps, episodes or derivative rows).
+        #[arg(long, required = true, num_args = 1..)]
+        reference: Vec<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PolicyArg {
+    Zero,
+    Random,
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("delayrl: {msg}");
+    ExitCode::from(2)
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match parse(&args) {
-        Ok(cfg) => {
-            demo(cfg);
+    let cli = Cli::parse();
+    match cli.command.unwrap_or(Command::Demo {
+        seed: 0,
+        steps: 2000,
+    }) {
+        Command::Demo { seed, steps } => {
+            rl::demo::sin_regression(seed, steps as usize, |l| println!("{l}"));
             ExitCode::SUCCESS
         }
-        Err(msg) => {
-            eprintln!("delayrl: {msg}\n{USAGE}");
-            ExitCode::from(2)
-        }
-    }
-}
-
-struct DemoConfig {
-    seed: u64,
-    steps: usize,
-}
-
-fn parse(args: &[String]) -> Result<DemoConfig, String> {
-    let mut cfg = DemoConfig {
-        seed: 0,
-        steps: 3000,
-    };
-    let mut it = args.iter();
-    if let Some(first) = args.first() {
-        match first.as_str() {
-            "demo" => {
-                it.next();
-            }
-            "-h" | "--help" => return Err("help".into()),
-            other if !other.starts_with("--") => return Err(format!("unknown command `{other}`")),
-            _ => {}
-        }
-    }
-    while let Some(flag) = it.next() {
-        let mut value = |name: &str| {
-            it.next()
-                .ok_or_else(|| format!("{name} needs a value"))?
-                .parse::<u64>()
-                .map_err(|e| format!("{name}: {e}"))
-        };
-        match flag.as_str() {
-            "--seed" => cfg.seed = value("--seed")?,
-            "--steps" => {
-                cfg.steps = value("--steps")? as usize;
-                if cfg.steps == 0 {
-                    return Err("--steps must be at least 1".into());
+        Command::List => {
+            println!(
+                "environments (options as name:key=value,…; every env also takes the delay options):"
+            );
+            for info in envs::catalogue() {
+                println!("  {:<13} {}", info.name, info.summary);
+                for o in info.options {
+                    println!("      {:<13} default {:<7} {}", o.key, o.default, o.doc);
                 }
             }
-            other => return Err(format!("unknown option `{other}`")),
+            println!("  delay options:");
+            for o in envs::registry::delay_options() {
+                println!("      {:<13} default {:<7} {}", o.key, o.default, o.doc);
+            }
+            ExitCode::SUCCESS
         }
-    }
-    Ok(cfg)
-}
-
-/// One dense layer of the demo network, PyTorch's default init U(±1/√fan_in).
-struct Layer {
-    w: Param,
-    b: Param,
-}
-
-impl Layer {
-    fn new(d_in: usize, d_out: usize, rng: &mut Xoshiro256PlusPlus) -> Self {
-        let bound = 1.0 / (d_in as f32).sqrt();
-        let mut u = |n: usize| {
-            (0..n)
-                .map(|_| rng.random_range(-bound..bound))
-                .collect::<Vec<f32>>()
-        };
-        Layer {
-            w: Param::new(Tensor::from_vec([d_in, d_out], u(d_in * d_out))),
-            b: Param::new(Tensor::from_vec([d_out], u(d_out))),
+        Command::Rollout {
+            env,
+            policy,
+            episodes,
+            steps,
+            seed,
+            json,
+        } => {
+            let spec = match EnvSpec::parse(&env) {
+                Ok(s) => s,
+                Err(e) => return fail(e),
+            };
+            let policy = match policy {
+                PolicyArg::Zero => FixedPolicy::Zero,
+                PolicyArg::Random => FixedPolicy::Random,
+            };
+            match run_fixed_policy(
+                &spec,
+                policy,
+                episodes as usize,
+                steps.map(|s| s as usize),
+                seed,
+            ) {
+                Ok(stats) if json => {
+                    println!(
+                        "{}",
+                        serde_json::to_string(&stats).expect("stats serialise")
+                    );
+                    ExitCode::SUCCESS
+                }
+                Ok(s) => {
+                    println!(
+                        "{} — {} policy, {} episodes, seed {}",
+                        s.env, s.policy, s.episodes, s.seed
+                    );
+                    println!(
+                        "return_mean {:.4}  return_std {:.4}  return_min {:.4}  return_max {:.4}  (mean length {:.1})",
+                        s.return_mean, s.return_std, s.return_min, s.return_max, s.length_mean
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(e),
+            }
         }
-    }
-}
-
-fn demo(cfg: DemoConfig) {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
-    let sizes = [1, 64, 64, 1];
-    let mut net: Vec<Layer> = sizes
-        .windows(2)
-        .map(|w| Layer::new(w[0], w[1], &mut rng))
-        .collect();
-    let n = 256;
-    let xs: Vec<f32> = (0..n)
-        .map(|i| -std::f32::consts::PI + 2.0 * std::f32::consts::PI * i as f32 / (n - 1) as f32)
-        .collect();
-    let x = Tensor::from_vec([n, 1], xs.clone());
-    let y = Tensor::from_vec([n, 1], xs.iter().map(|v| v.sin()).collect());
-    // SGD with momentum 0.9 (the optimiser library arrives with the nn crate)
-    let (lr, momentum) = (0.05f32, 0.9f32);
-    let mut velocity: Vec<Tensor> = net
-        .iter()
-        .flat_map(|l| {
-            [
-                Tensor::zeros(l.w.value.shape()),
-                Tensor::zeros(l.b.value.shape()),
-            ]
-        })
-        .collect();
-    println!(
-        "delayrl demo: MLP {sizes:?} (tanh) fits y = sin(x) on [-pi, pi], {n} points, SGD+momentum, seed {}",
-        cfg.seed
-    );
-    let start = Instant::now();
-    for step in 0..=cfg.steps {
-        let (loss, grads) = {
-            let mut g = Graph::new();
-            let mut h = g.constant(x.clone());
-            for (i, layer) in net.iter().enumerate() {
-                let (w, b) = (g.param(&layer.w), g.param(&layer.b));
-                h = g.linear(h, w, Some(b));
-                if i + 1 < net.len() {
-                    h = g.tanh(h);
+        Command::CheckEnv { env, reference } => {
+            if env == "ib" {
+                return fail("ib: the Industrial Benchmark is not implemented yet");
+            }
+            let mut all_ok = true;
+            for path in &reference {
+                match envs::check::check_file(&env, path) {
+                    Ok(r) => {
+                        println!(
+                            "{}: {} rows, max |Δstate| {:.3e}, max |Δobs| {:.3e}, max |Δreward| {:.3e} — {}",
+                            path.display(),
+                            r.rows,
+                            r.max_state_dev,
+                            r.max_obs_dev,
+                            r.max_reward_dev,
+                            if r.passed() { "ok" } else { "MISMATCH" }
+                        );
+                        for f in r.failures.iter().take(10) {
+                            println!("    {f}");
+                        }
+                        if r.failures.len() > 10 {
+                            println!("    … and {} more", r.failures.len() - 10);
+                        }
+                        all_ok &= r.passed();
+                    }
+                    Err(e) => return fail(e),
                 }
             }
-            let target = g.constant(y.clone());
-            let loss = g.mse(h, target);
-            let value = g.item(loss);
-            (value, g.backward(loss))
-        };
-        if step % (cfg.steps / 10).max(1) == 0 {
-            println!("  step {step:>6}  mse {loss:.6}");
-        }
-        let params = net.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
-        for (p, v) in params.zip(velocity.iter_mut()) {
-            let Some(grad) = grads.of(p) else { continue };
-            for ((pv, vv), &gv) in p
-                .value
-                .data_mut()
-                .iter_mut()
-                .zip(v.data_mut())
-                .zip(grad.data())
-            {
-                *vv = momentum * *vv + gv;
-                *pv -= lr * *vv;
+            if all_ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
             }
         }
     }
-    println!("done in {:.2} s", start.elapsed().as_secs_f64());
 }

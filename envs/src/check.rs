@@ -1,0 +1,230 @@
+//! Replays reference files in the shared formats (Gymnasium's recorded data) and reports how
+//! far this crate's envs deviate: the engine of `delayrl check-env`.
+//!
+//! Rows are recognised by their fields: `dsdt` (an Acrobot derivative row), `steps` (a whole
+//! episode, replayed closed-loop from `initial_state`), or `state_before` (one step from a set
+//! state). Rows carrying `variant` (Acrobot book/nips, CartPole euler/semi-implicit),
+//! `action_dtype` (Pendulum float32/float64), `sutton_barto_reward` or `g` are replayed with
+//! that setting. Tolerances are the issue's: states 1e-12 for derivatives and single steps,
+//! 1e-9 along an episode; observations exact after f32 rounding; rewards, flags, lengths and
+//! returns exact.
+
+use serde_json::Value;
+
+use crate::acrobot::{AcrobotVariant, derivatives};
+use crate::core::{Action, Env};
+use crate::registry::EnvSpec;
+
+pub const SINGLE_STEP_TOL: f64 = 1e-12;
+pub const EPISODE_TOL: f64 = 1e-9;
+
+/// What a replay found.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CheckReport {
+    pub rows: usize,
+    pub max_state_dev: f64,
+    pub max_obs_dev: f64,
+    pub max_reward_dev: f64,
+    /// Rows whose flags, length, return, observation or tolerance did not match.
+    pub failures: Vec<String>,
+}
+
+impl CheckReport {
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+}
+
+fn f64s(v: &Value) -> Result<Vec<f64>, String> {
+    v.as_array()
+        .ok_or("expected an array")?
+        .iter()
+        .map(|x| x.as_f64().ok_or_else(|| "expected a number".to_string()))
+        .collect()
+}
+
+fn dev(a: &[f64], b: &[f64]) -> f64 {
+    if a.len() != b.len() {
+        return f64::INFINITY;
+    }
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The env for `name` with the row's settings.
+fn env_for(name: &str, row: &Value) -> Result<Box<dyn Env>, String> {
+    // a row's own variant wins; `acrobot-nips` only changes the default
+    let base = if name == "acrobot-nips" {
+        "acrobot"
+    } else {
+        name
+    };
+    let mut spec = base.to_string();
+    let mut opts = Vec::new();
+    match (name, row["variant"].as_str()) {
+        ("acrobot" | "acrobot-nips", Some(v)) => opts.push(format!("variant={v}")),
+        ("acrobot-nips", None) => opts.push("variant=nips".to_string()),
+        ("cartpole", Some("semi-implicit")) => opts.push("integrator=semi-implicit".to_string()),
+        _ => {}
+    }
+    if row["sutton_barto_reward"].as_bool() == Some(true) {
+        opts.push("sutton_barto=true".into());
+    }
+    if let Some(g) = row["g"].as_f64() {
+        opts.push(format!("g={g}"));
+    }
+    if !opts.is_empty() {
+        spec = format!("{spec}:{}", opts.join(","));
+    }
+    EnvSpec::parse(&spec)
+        .and_then(|s| s.build_env())
+        .map_err(|e| e.to_string())
+}
+
+fn action_for(row: &Value, a: &Value) -> Result<Action, String> {
+    if let Some(i) = a.as_u64() {
+        return Ok(Action::Discrete(i as usize));
+    }
+    let v = f64s(a)?;
+    Ok(match row["action_dtype"].as_str() {
+        Some("float32") => Action::F32(v.iter().map(|&x| x as f32).collect()),
+        _ => Action::F64(v),
+    })
+}
+
+/// Compares one step's outputs with a reference record; returns (state, obs, reward) deviations.
+fn compare_step(
+    env: &dyn Env,
+    step: &crate::core::Step,
+    rec: &Value,
+    what: &str,
+    failures: &mut Vec<String>,
+) -> Result<(f64, f64, f64), String> {
+    let ds = dev(&env.state(), &f64s(&rec["state_after"])?);
+    let want_obs: Vec<f64> = f64s(&rec["obs"])?;
+    let obs: Vec<f64> = step.obs.iter().map(|&v| v as f64).collect();
+    let want32: Vec<f64> = want_obs.iter().map(|&v| v as f32 as f64).collect();
+    let dobs = dev(&obs, &want_obs);
+    if obs != want32 {
+        failures.push(format!("{what}: observation differs after f32 rounding"));
+    }
+    let dr = (step.reward - rec["reward"].as_f64().ok_or("missing reward")?).abs();
+    if dr != 0.0 {
+        failures.push(format!(
+            "{what}: reward {} vs {}",
+            step.reward, rec["reward"]
+        ));
+    }
+    if Some(step.terminated) != rec["terminated"].as_bool() {
+        failures.push(format!(
+            "{what}: terminated {} vs {}",
+            step.terminated, rec["terminated"]
+        ));
+    }
+    if let Some(tr) = rec["truncated"].as_bool()
+        && tr != step.truncated
+    {
+        failures.push(format!("{what}: truncated {} vs {tr}", step.truncated));
+    }
+    Ok((ds, dobs, dr))
+}
+
+/// Replays `rows` of a reference file for env `name` (acrobot, acrobot-nips, cartpole, pendulum).
+pub fn check_rows(name: &str, rows: &[Value]) -> Result<CheckReport, String> {
+    let mut r = CheckReport {
+        rows: rows.len(),
+        ..Default::default()
+    };
+    for (i, row) in rows.iter().enumerate() {
+        let id = row["id"]
+            .as_str()
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("row {}", i + 1));
+        let mut fail = Vec::new();
+        if row.get("dsdt").is_some() {
+            if !name.starts_with("acrobot") {
+                return Err(format!("{id}: derivative rows exist only for acrobot"));
+            }
+            let s = f64s(&row["state"])?;
+            if s.len() != 4 {
+                return Err(format!("{id}: state must have 4 values"));
+            }
+            let v = if row["variant"].as_str() == Some("nips") || name == "acrobot-nips" {
+                AcrobotVariant::Nips
+            } else {
+                AcrobotVariant::Book
+            };
+            let d = derivatives(
+                [s[0], s[1], s[2], s[3]],
+                row["torque"].as_f64().ok_or("missing torque")?,
+                v,
+            );
+            let ds = dev(&d, &f64s(&row["dsdt"])?);
+            r.max_state_dev = r.max_state_dev.max(ds);
+            if ds > SINGLE_STEP_TOL {
+                fail.push(format!("{id}: derivative deviation {ds:e}"));
+            }
+        } else if let Some(steps) = row["steps"].as_array() {
+            let mut env = env_for(name, row)?;
+            env.set_state(&f64s(&row["initial_state"])?)
+                .map_err(|e| e.to_string())?;
+            let mut ret = 0.0;
+            for (t, s) in steps.iter().enumerate() {
+                let step = env
+                    .step(&action_for(row, &s["action"])?)
+                    .map_err(|e| format!("{id} step {t}: {e}"))?;
+                let (ds, dobs, dr) =
+                    compare_step(env.as_ref(), &step, s, &format!("{id} step {t}"), &mut fail)?;
+                if ds > EPISODE_TOL {
+                    fail.push(format!("{id} step {t}: state deviation {ds:e}"));
+                }
+                r.max_state_dev = r.max_state_dev.max(ds);
+                r.max_obs_dev = r.max_obs_dev.max(dobs);
+                r.max_reward_dev = r.max_reward_dev.max(dr);
+                ret += step.reward;
+            }
+            if row["length"].as_u64() != Some(steps.len() as u64) {
+                fail.push(format!("{id}: length {} vs {}", steps.len(), row["length"]));
+            }
+            if row["return"].as_f64() != Some(ret) {
+                fail.push(format!("{id}: return {ret} vs {}", row["return"]));
+            }
+        } else if row.get("state_before").is_some() {
+            let mut env = env_for(name, row)?;
+            env.set_state(&f64s(&row["state_before"])?)
+                .map_err(|e| e.to_string())?;
+            let step = env
+                .step(&action_for(row, &row["action"])?)
+                .map_err(|e| format!("{id}: {e}"))?;
+            let (ds, dobs, dr) = compare_step(env.as_ref(), &step, row, &id, &mut fail)?;
+            if ds > SINGLE_STEP_TOL {
+                fail.push(format!("{id}: state deviation {ds:e}"));
+            }
+            r.max_state_dev = r.max_state_dev.max(ds);
+            r.max_obs_dev = r.max_obs_dev.max(dobs);
+            r.max_reward_dev = r.max_reward_dev.max(dr);
+        } else {
+            return Err(format!(
+                "{id}: not a derivative, single-step or episode row"
+            ));
+        }
+        r.failures.extend(fail);
+    }
+    Ok(r)
+}
+
+/// Reads a JSONL reference file and replays it.
+pub fn check_file(name: &str, path: &std::path::Path) -> Result<CheckReport, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let rows: Vec<Value> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
+        })
+        .collect::<Result<_, _>>()?;
+    check_rows(name, &rows)
+}

@@ -1,0 +1,109 @@
+//! Fixed-policy rollouts and their return statistics (`delayrl rollout`): the random-policy
+//! return Ret_rand of normalised scores, and a statistical check of an environment.
+
+use envs::{Action, EnvError, EnvSpec, Space};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FixedPolicy {
+    /// The zero action: zeros for a box, the env's no-op for a discrete space.
+    Zero,
+    /// Uniform over the action space (each box dimension uniform in its bounds).
+    Random,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReturnStats {
+    pub env: String,
+    pub policy: String,
+    pub episodes: usize,
+    pub seed: u64,
+    pub return_mean: f64,
+    pub return_std: f64,
+    pub return_min: f64,
+    pub return_max: f64,
+    pub length_mean: f64,
+}
+
+/// Runs `episodes` episodes of `policy` on `spec` (delays included), each at most
+/// `max_steps` agent steps if given; episode i resets with seed `seed + i`.
+pub fn run_fixed_policy(
+    spec: &EnvSpec,
+    policy: FixedPolicy,
+    episodes: usize,
+    max_steps: Option<usize>,
+    seed: u64,
+) -> Result<ReturnStats, EnvError> {
+    let mut env = spec.build_delayed()?;
+    let space = env.action_space().clone();
+    let zero = match (&space, env.inner().noop_action()) {
+        (_, Some(a)) => Some(a),
+        (Space::Box { low, .. }, None) => Some(Action::F32(vec![0.0; low.len()])),
+        (Space::Discrete(_), None) => None,
+    };
+    if policy == FixedPolicy::Zero && zero.is_none() {
+        return Err(EnvError::InvalidConfig {
+            env: env.inner().name().into(),
+            message: "has no zero (no-op) action; use --policy random".into(),
+        });
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x0005_EED0_FA11);
+    let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
+    for ep in 0..episodes {
+        env.reset(Some(seed.wrapping_add(ep as u64)));
+        let (mut ret, mut len) = (0.0, 0usize);
+        loop {
+            let a = match policy {
+                FixedPolicy::Zero => zero.clone().unwrap(),
+                FixedPolicy::Random => match &space {
+                    Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
+                    Space::Box { low, high } => Action::F32(
+                        low.iter()
+                            .zip(high)
+                            .map(|(&l, &h)| {
+                                // an unbounded dimension (LQR) samples a standard normal scale
+                                let (l, h) = if l.is_finite() && h.is_finite() {
+                                    (l, h)
+                                } else {
+                                    (-1.0, 1.0)
+                                };
+                                rng.random_range(l..h) as f32
+                            })
+                            .collect(),
+                    ),
+                },
+            };
+            let s = env.step(&a)?;
+            ret += s.reward;
+            len += 1;
+            if s.terminated || s.truncated || max_steps.is_some_and(|m| len >= m) {
+                break;
+            }
+        }
+        returns.push(ret);
+        lengths.push(len as f64);
+    }
+    let n = returns.len().max(1) as f64;
+    let mean = returns.iter().sum::<f64>() / n;
+    let var = if returns.len() > 1 {
+        returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    Ok(ReturnStats {
+        env: env.name().to_string(),
+        policy: match policy {
+            FixedPolicy::Zero => "zero".into(),
+            FixedPolicy::Random => "random".into(),
+        },
+        episodes,
+        seed,
+        return_mean: mean,
+        return_std: var.sqrt(),
+        return_min: returns.iter().cloned().fold(f64::INFINITY, f64::min),
+        return_max: returns.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        length_mean: lengths.iter().sum::<f64>() / n,
+    })
+}

@@ -1,0 +1,163 @@
+//! The `delayrl` binary as a user runs it.
+
+use std::process::Command;
+
+fn delayrl(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+        .args(args)
+        .output()
+        .expect("run delayrl");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn data(p: &str) -> String {
+    format!("{}/../envs/tests/data/{p}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn list_documents_every_env_and_its_options() {
+    let (code, out, _) = delayrl(&["list"]);
+    assert_eq!(code, 0);
+    for needle in [
+        "acrobot",
+        "cartpole",
+        "pendulum",
+        "lqr",
+        "variant",
+        "torque_noise",
+        "delay",
+        "start",
+    ] {
+        assert!(out.contains(needle), "`{needle}` missing from:\n{out}");
+    }
+}
+
+#[test]
+fn rollout_prints_return_statistics() {
+    let (code, out, err) = delayrl(&[
+        "rollout",
+        "--env",
+        "pendulum:delay=2",
+        "--policy",
+        "random",
+        "--episodes",
+        "20",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["episodes"], 20);
+    let mean = v["return_mean"].as_f64().unwrap();
+    // a random Pendulum policy scores about −1,200 (Gymnasium: −1,100 to −1,300)
+    assert!(
+        (-1600.0..-900.0).contains(&mean),
+        "random Pendulum return {mean}"
+    );
+    assert!(v["return_min"].as_f64().unwrap() <= mean && mean <= v["return_max"].as_f64().unwrap());
+    // same seed, same numbers
+    assert_eq!(
+        delayrl(&[
+            "rollout",
+            "--env",
+            "pendulum:delay=2",
+            "--policy",
+            "random",
+            "--episodes",
+            "20",
+            "--seed",
+            "3",
+            "--json"
+        ])
+        .1,
+        out
+    );
+    let (code, out, _) = delayrl(&[
+        "rollout",
+        "--env",
+        "acrobot",
+        "--policy",
+        "zero",
+        "--episodes",
+        "2",
+        "--steps",
+        "50",
+    ]);
+    assert_eq!(code, 0);
+    assert!(out.contains("return_mean -50.0000"), "{out}");
+}
+
+#[test]
+fn bad_input_is_a_one_line_error_with_exit_code_2() {
+    for args in [
+        &["rollout", "--env", "walker", "--policy", "random"][..],
+        &[
+            "rollout",
+            "--env",
+            "cartpole:colour=red",
+            "--policy",
+            "random",
+        ],
+        &["rollout", "--env", "cartpole", "--policy", "zero"],
+        &["rollout", "--env", "cartpole", "--policy", "sideways"],
+        &[
+            "check-env",
+            "--env",
+            "cartpole",
+            "--reference",
+            "/nonexistent.jsonl",
+        ],
+        &["frobnicate"],
+    ] {
+        let (code, _, err) = delayrl(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(!err.trim().is_empty());
+    }
+}
+
+#[test]
+fn check_env_passes_on_reference_data_and_fails_on_a_mismatch() {
+    let (code, out, err) = delayrl(&[
+        "check-env",
+        "--env",
+        "cartpole",
+        "--reference",
+        &data("cartpole/single_step.jsonl"),
+        &data("cartpole/episodes_full_sample.jsonl"),
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("208 rows") && out.contains("— ok"), "{out}");
+    // one row whose recorded reward was altered must be reported, with exit code 1
+    let bad = std::env::temp_dir().join(format!("delayrl-bad-{}.jsonl", std::process::id()));
+    let row = std::fs::read_to_string(data("cartpole/single_step.jsonl"))
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .replace("\"reward\":1.0", "\"reward\":0.5");
+    std::fs::write(&bad, row).unwrap();
+    let (code, out, _) = delayrl(&[
+        "check-env",
+        "--env",
+        "cartpole",
+        "--reference",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("MISMATCH") && out.contains("reward 1 vs 0.5"),
+        "{out}"
+    );
+}
+
+#[test]
+fn the_default_job_runs_the_demo() {
+    let (code, out, _) = delayrl(&["demo", "--steps", "200"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("mse") && out.contains("done in"), "{out}");
+}
