@@ -1,0 +1,72 @@
+//! Environment throughput: steps per second, one thread, uniformly random actions, reset at
+//! each episode end (the method of ../shared/baselines/bench_envs.py). Compare side by side
+//! with benches/python/envs_gym.py (Gymnasium) and ../shared/baselines/bench_envs.py.
+//!
+//!     cargo bench -p delayrl-benches --bench envs [-- --repeats 15]
+
+use delayrl_benches::{bench, repeats_arg, report};
+use envs::{Action, Env, EnvSpec, Space};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use serde_json::json;
+
+fn random_action(space: &Space, rng: &mut Xoshiro256PlusPlus) -> Action {
+    match space {
+        Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
+        Space::Box { low, high } => Action::F32(
+            low.iter()
+                .zip(high)
+                .map(|(&l, &h)| {
+                    if l.is_finite() {
+                        rng.random_range(l..h) as f32
+                    } else {
+                        rng.random_range(-1.0..1.0f32)
+                    }
+                })
+                .collect(),
+        ),
+    }
+}
+
+fn main() {
+    let repeats = repeats_arg();
+    // the environments themselves
+    for spec in ["acrobot", "cartpole", "pendulum", "lqr"] {
+        let mut env: Box<dyn Env> = EnvSpec::parse(spec).unwrap().build_env().unwrap();
+        let space = env.action_space();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+        env.reset(Some(0));
+        let s = bench(&format!("env_step_{spec}"), repeats, 0.2, || {
+            let st = env.step(&random_action(&space, &mut rng)).unwrap();
+            if st.terminated || st.truncated {
+                env.reset(None);
+            }
+        });
+        report(
+            &s,
+            json!({"env": spec, "steps_per_s": 1e6 / s.median_us, "steps_per_s_best": 1e6 / s.min_us}),
+        );
+    }
+    // the same env behind the delay layer (views, queue and hindsight transitions per step)
+    for spec in ["pendulum:delay=0", "pendulum:delay=10", "acrobot:delay=10"] {
+        let mut env = EnvSpec::parse(spec).unwrap().build_delayed().unwrap();
+        let space = env.action_space().clone();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+        env.reset(Some(0));
+        let s = bench(
+            &format!("delayed_step_{}", spec.replace([':', '='], "_")),
+            repeats,
+            0.2,
+            || {
+                let st = env.step(&random_action(&space, &mut rng)).unwrap();
+                if st.terminated || st.truncated {
+                    env.reset(None);
+                }
+            },
+        );
+        report(
+            &s,
+            json!({"env": spec, "steps_per_s": 1e6 / s.median_us, "steps_per_s_best": 1e6 / s.min_us}),
+        );
+    }
+}
