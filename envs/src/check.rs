@@ -13,6 +13,9 @@ use serde_json::Value;
 
 use crate::acrobot::{AcrobotVariant, derivatives};
 use crate::core::{Action, Env};
+use crate::industrial_benchmark::discrete_delta;
+use crate::industrial_benchmark::dynamics::{IbState, Ids};
+use crate::industrial_benchmark::random::{ReplayIbRandom, Role};
 use crate::registry::EnvSpec;
 
 pub const SINGLE_STEP_TOL: f64 = 1e-12;
@@ -215,6 +218,148 @@ pub fn check_rows(name: &str, rows: &[Value]) -> Result<CheckReport, String> {
     Ok(r)
 }
 
+/// The logged draws of an IB record (`[role, value, …]`), without IBGym's reseeding draw.
+fn ib_draws(v: &Value) -> Result<Vec<(Role, f64)>, String> {
+    let mut out = Vec::new();
+    for d in v.as_array().ok_or("draws must be an array")? {
+        let role = d[0].as_str().ok_or("a draw needs a role")?;
+        if role == "wrapper_seed" {
+            continue;
+        }
+        let r = Role::from_name(role).ok_or_else(|| format!("unknown draw role `{role}`"))?;
+        out.push((r, d[1].as_f64().ok_or("a draw needs a value")?));
+    }
+    Ok(out)
+}
+
+/// The IB's state fields as the reference names them, with our values.
+fn ib_fields(s: &IbState) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = [
+        ("p", s.p),
+        ("v", s.v),
+        ("g", s.g),
+        ("h", s.h),
+        ("hv", s.hv),
+        ("hg", s.hg),
+        ("he", s.he),
+        ("ve", s.ve),
+        ("ge", s.ge),
+        ("fb", s.fb),
+        ("f", s.f),
+        ("coc", s.coc),
+        ("oc", s.oc),
+        ("MC", s.mc),
+        ("c", s.c),
+        ("cost", s.cost),
+        ("reward", s.reward),
+        ("gs_domain", s.gs.domain as f64),
+        ("gs_sys_response", s.gs.response as f64),
+        ("gs_phi_idx", s.gs.phi as f64),
+        ("seq_step", s.seq_step as f64),
+        ("seq_len", s.seq_len as f64),
+        ("seq_rate", s.seq_rate),
+    ]
+    .iter()
+    .map(|(k, x)| (k.to_string(), *x))
+    .collect();
+    v.extend(s.o.iter().enumerate().map(|(i, &x)| (format!("o[{i}]"), x)));
+    v
+}
+
+fn ib_state_dev(s: &IbState, r: &Value) -> Result<(f64, String), String> {
+    let mut worst = (0.0, String::new());
+    for (k, ours) in ib_fields(s) {
+        let want = match k.strip_prefix("o[") {
+            Some(i) => r["o"][i.trim_end_matches(']').parse::<usize>().unwrap()].as_f64(),
+            None => r[k.as_str()].as_f64(),
+        }
+        .ok_or_else(|| format!("state field `{k}` missing"))?;
+        let d = (ours - want).abs();
+        if !(d <= worst.0) {
+            worst = (if d.is_nan() { f64::INFINITY } else { d }, k);
+        }
+    }
+    Ok(worst)
+}
+
+/// Replays one IB episode file (a header line, then step lines) from its logged draws.
+pub fn check_ib(rows: &[Value]) -> Result<CheckReport, String> {
+    let h = rows
+        .first()
+        .filter(|h| h["type"].as_str() == Some("header"))
+        .ok_or("an IB file starts with a header line")?;
+    let id = h["id"].as_str().unwrap_or("episode").to_string();
+    let mut r = CheckReport {
+        rows: rows.len() - 1,
+        ..Default::default()
+    };
+    let mut draws = ib_draws(&h["ctor_sequence_draws"])?;
+    draws.extend(ib_draws(&h["ctor_step_draws"])?);
+    let mut rng = ReplayIbRandom::new(draws);
+    let stationary = h["stationary_setpoint"].as_bool().unwrap_or(true);
+    let setpoint = h["setpoint"].as_f64().ok_or("header needs a setpoint")?;
+    let mut ids = Ids::new(setpoint, stationary, &mut rng);
+    let (d, field) = ib_state_dev(&ids.state, &h["initial_state"])?;
+    r.max_state_dev = d;
+    if d > EPISODE_TOL {
+        r.failures
+            .push(format!("{id}: construction differs in {field} by {d:e}"));
+    }
+    let discrete = h["action_type"].as_str() == Some("discrete");
+    for (t, step) in rows[1..].iter().enumerate() {
+        rng.extend(ib_draws(&step["draws"])?);
+        let delta = if discrete {
+            discrete_delta(
+                step["action"]
+                    .as_u64()
+                    .ok_or("a discrete action is an index")? as usize,
+            )
+        } else {
+            let a = f64s(&step["action"])?;
+            if a.len() != 3 {
+                return Err(format!("{id} step {t}: a continuous action has 3 values"));
+            }
+            [a[0], a[1], a[2]]
+        };
+        // a replay whose dynamics ask for a draw the log does not have next has diverged
+        let stepped =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ids.step(delta, &mut rng)));
+        if let Err(e) = stepped {
+            let msg = e
+                .downcast_ref::<String>()
+                .cloned()
+                .unwrap_or_else(|| "replay diverged".into());
+            r.failures.push(format!("{id} step {t}: {msg}"));
+            return Ok(r);
+        }
+        if rng.remaining() != 0 {
+            r.failures.push(format!(
+                "{id} step {t}: {} logged draws were not used",
+                rng.remaining()
+            ));
+        }
+        let (d, field) = ib_state_dev(&ids.state, &step["state"])?;
+        r.max_state_dev = r.max_state_dev.max(d);
+        if d > EPISODE_TOL {
+            r.failures
+                .push(format!("{id} step {t}: {field} differs by {d:e}"));
+        }
+        if let Some(obs) = step.get("obs") {
+            let s = &ids.state;
+            r.max_obs_dev = r
+                .max_obs_dev
+                .max(dev(&[s.p, s.v, s.g, s.h, s.f, s.c], &f64s(obs)?));
+        }
+        let dr = (ids.state.reward - step["reward"].as_f64().ok_or("missing reward")?).abs();
+        r.max_reward_dev = r.max_reward_dev.max(dr);
+        if dr != 0.0 {
+            r.failures
+                .push(format!("{id} step {t}: reward differs by {dr:e}"));
+        }
+    }
+    Ok(r)
+}
+
 /// Reads a JSONL reference file and replays it.
 pub fn check_file(name: &str, path: &std::path::Path) -> Result<CheckReport, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -226,5 +371,8 @@ pub fn check_file(name: &str, path: &std::path::Path) -> Result<CheckReport, Str
             serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
         })
         .collect::<Result<_, _>>()?;
+    if name == "ib" {
+        return check_ib(&rows);
+    }
     check_rows(name, &rows)
 }

@@ -7,6 +7,7 @@ pub mod check;
 pub mod classic;
 pub mod core;
 pub mod delay;
+pub mod industrial_benchmark;
 pub mod lqr;
 pub mod math;
 pub mod registry;
@@ -19,6 +20,7 @@ pub use core::{Action, Env, EnvError, Space, Step};
 pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
 };
+pub use industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 pub use lqr::{Lqr, LqrConfig, LqrSolution};
 pub use registry::{EnvSpec, catalogue};
 pub use vec_env::{VecEnv, VecStep};

@@ -8,6 +8,7 @@ use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 use crate::classic::pendulum::{Pendulum, PendulumConfig};
 use crate::core::{Env, EnvError};
 use crate::delay::{DelayConfig, DelayedEnv, StartPolicy};
+use crate::industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 use crate::lqr::{Lqr, LqrConfig};
 
 /// One documented option of an env.
@@ -86,6 +87,29 @@ pub fn catalogue() -> Vec<EnvInfo> {
             options: vec![
                 opt("g", "10.0", "gravity"),
                 opt("max_steps", "200", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "ib",
+            summary: "Industrial Benchmark (reference-exact): 3 steering deltas or 27 actions, reward −(c + 3f), 1000 steps",
+            options: vec![
+                opt("setpoint", "50", "load p in [0, 100]"),
+                opt(
+                    "actions",
+                    "continuous",
+                    "continuous (3 deltas in [−1, 1], clipped) | discrete (27)",
+                ),
+                opt(
+                    "reward",
+                    "classic",
+                    "classic −(c + 3f) | delta (change of the classic reward)",
+                ),
+                opt(
+                    "stationary",
+                    "true",
+                    "false: the variable setpoint random walk",
+                ),
+                opt("max_steps", "1000", "time limit"),
             ],
         },
         EnvInfo {
@@ -246,6 +270,36 @@ impl EnvSpec {
                 g: self.get("g", 10.0)?,
                 max_episode_steps: limit(200)?,
             })?),
+            "ib" => {
+                let actions = match self.get("actions", "continuous".to_string())?.as_str() {
+                    "continuous" => IbActions::Continuous,
+                    "discrete" => IbActions::Discrete,
+                    v => {
+                        return Err(config_error(
+                            &self.name,
+                            format!("option actions: `{v}` is not continuous or discrete"),
+                        ));
+                    }
+                };
+                let reward = match self.get("reward", "classic".to_string())?.as_str() {
+                    "classic" => IbReward::Classic,
+                    "delta" => IbReward::Delta,
+                    v => {
+                        return Err(config_error(
+                            &self.name,
+                            format!("option reward: `{v}` is not classic or delta"),
+                        ));
+                    }
+                };
+                let cfg = IbConfig {
+                    setpoint: self.get("setpoint", 50.0)?,
+                    stationary: self.get("stationary", true)?,
+                    actions,
+                    reward,
+                    max_episode_steps: limit(1000)?,
+                };
+                Box::new(IndustrialBenchmark::new(cfg)?)
+            }
             "lqr" => {
                 let mut cfg = match self.get("system", "dean".to_string())?.as_str() {
                     "dean" => LqrConfig::dean(),

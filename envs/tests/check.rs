@@ -21,6 +21,8 @@ fn real_reference_files_pass() {
         ("cartpole", "cartpole/single_step_semi_implicit.jsonl", 152),
         ("cartpole", "cartpole/episodes_full_sample.jsonl", 2),
         ("pendulum", "pendulum/single_step.jsonl", 912),
+        ("ib", "ib/gym_sp50_discrete_300.jsonl", 300),
+        ("ib", "ib/ids_nonstationary_p85_400.jsonl", 400),
     ] {
         let r = check_file(env, &data(file)).unwrap();
         assert_eq!(r.rows, rows, "{file}");

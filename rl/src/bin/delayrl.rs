@@ -139,9 +139,6 @@ fn main() -> ExitCode {
             }
         }
         Command::CheckEnv { env, reference } => {
-            if env == "ib" {
-                return fail("ib: the Industrial Benchmark is not implemented yet");
-            }
             let mut all_ok = true;
             for path in &reference {
                 match envs::check::check_file(&env, path) {
