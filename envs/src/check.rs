@@ -275,7 +275,7 @@ fn ib_state_dev(s: &IbState, r: &Value) -> Result<(f64, String), String> {
         }
         .ok_or_else(|| format!("state field `{k}` missing"))?;
         let d = (ours - want).abs();
-        if !(d <= worst.0) {
+        if d.is_nan() || d > worst.0 {
             worst = (if d.is_nan() { f64::INFINITY } else { d }, k);
         }
     }

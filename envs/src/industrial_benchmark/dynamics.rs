@@ -128,7 +128,8 @@ impl Ids {
             }
             let s = &mut self.state;
             let p_new = s.p + s.seq_rate;
-            if (p_new > 100.0 || p_new < 0.0) && rng.uniform(Role::BounceU) > 0.5 {
+            // the reference's `p_new > 100 or p_new < 0` (p_new is never NaN)
+            if !(0.0..=100.0).contains(&p_new) && rng.uniform(Role::BounceU) > 0.5 {
                 s.seq_rate = -s.seq_rate;
             }
             s.p = clip(p_new, 0.0, 100.0);
