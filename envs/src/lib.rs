@@ -19,6 +19,7 @@ pub use classic::pendulum::{Pendulum, PendulumConfig};
 pub use core::{Action, Env, EnvError, Space, Step};
 pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
+    StochasticDelay,
 };
 pub use industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 pub use lqr::{Lqr, LqrConfig, LqrSolution};

@@ -7,7 +7,7 @@ use crate::acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 use crate::classic::pendulum::{Pendulum, PendulumConfig};
 use crate::core::{Env, EnvError};
-use crate::delay::{DelayConfig, DelayedEnv, StartPolicy};
+use crate::delay::{DelayConfig, DelayedEnv, StartPolicy, StochasticDelay};
 use crate::industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 use crate::lqr::{Lqr, LqrConfig};
 
@@ -174,6 +174,18 @@ impl EnvSpec {
             match k {
                 "delay" => delay.obs_delay = parse_usize(v)?,
                 "action_delay" => delay.action_delay = parse_usize(v)?,
+                "stochastic" => {
+                    delay.stochastic = match v {
+                        "none" => StochasticDelay::None,
+                        "iid" => StochasticDelay::IidStaleness,
+                        _ => {
+                            return Err(config_error(
+                                spec,
+                                format!("option stochastic: `{v}` is not none or iid"),
+                            ));
+                        }
+                    }
+                }
                 "start" => {
                     delay.start = match v {
                         "random" => StartPolicy::RandomPad,
@@ -195,7 +207,7 @@ impl EnvSpec {
                         .options
                         .iter()
                         .map(|o| o.key)
-                        .chain(["delay", "action_delay", "start"])
+                        .chain(["delay", "action_delay", "start", "stochastic"])
                         .collect();
                     return Err(config_error(
                         spec,

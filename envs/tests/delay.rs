@@ -1,6 +1,7 @@
 //! The delay layer's alignment, pinned against an undelayed run of the same env and seed
 //! fed the same applied actions (algorithms.md §0.2).
 
+use envs::StochasticDelay;
 use envs::core::EnvError;
 use envs::{
     Acrobot, AcrobotConfig, Action, CartPole, CartPoleConfig, DelayConfig, DelayedEnv, Env,
@@ -225,6 +226,7 @@ fn action_delay_and_effective_time() {
         action_delay: dact,
         start: StartPolicy::RandomPad,
         aux_delay: None,
+        stochastic: StochasticDelay::None,
     };
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     let mut policy = |_: &envs::AgentView| Action::F32(vec![rng.random_range(-2.0..2.0)]);
@@ -266,6 +268,7 @@ fn hindsight_transitions_and_auxiliary_views() {
             action_delay: dact,
             start: StartPolicy::RandomPad,
             aux_delay: Some(tau),
+            stochastic: StochasticDelay::None,
         };
         let delta = dobs + dact;
         let (run, _) = run_delayed(acrobot, cfg, 9, &mut pumping_sequence(9));
@@ -427,5 +430,52 @@ fn configuration_and_input_errors() {
     assert_eq!(
         err,
         "Pendulum-v1 (delay 2+0): invalid action: component 0 is NaN (must be finite)"
+    );
+}
+
+#[test]
+fn iid_staleness_exposes_a_fresh_observation_on_top_of_the_conservative_view() {
+    let k = 6;
+    let cfg = DelayConfig {
+        stochastic: StochasticDelay::IidStaleness,
+        ..DelayConfig::observation(k)
+    };
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
+    let mut policy = |_: &envs::AgentView| Action::F32(vec![rng.random_range(-2.0..2.0)]);
+    let (run, _) = run_delayed(pendulum, cfg, 17, &mut policy);
+    let tr = undelayed(pendulum(), 17, &run.sent);
+    let mut counts = vec![0usize; k + 1];
+    for (t, v) in run.views.iter().enumerate() {
+        // the conservative view is exactly the constant-k view
+        assert_eq!(v.observed, tr.states[t.saturating_sub(k)]);
+        let (d, fresh) = v.fresh.clone().expect("a fresh observation every decision");
+        assert!((1..=k).contains(&d));
+        assert_eq!(
+            fresh,
+            tr.states[t.saturating_sub(d).min(200)],
+            "t={t}: fresh = s_(t−Δt)"
+        );
+        counts[d] += 1;
+    }
+    // Δt is uniform on 1..=k: chi-square with k−1 = 5 dof, 1% critical value 15.09
+    let n = run.views.len() as f64;
+    let chi2: f64 = counts[1..]
+        .iter()
+        .map(|&c| (c as f64 - n / k as f64).powi(2) / (n / k as f64))
+        .sum();
+    assert!(
+        chi2 < 15.09,
+        "Δt frequencies {counts:?} (chi-square {chi2:.2})"
+    );
+    assert_eq!(run.steps.len(), 200 + k, "the conservative episode end");
+    assert!(
+        DelayedEnv::new(
+            pendulum(),
+            DelayConfig {
+                stochastic: StochasticDelay::IidStaleness,
+                ..DelayConfig::observation(0)
+            }
+        )
+        .is_err()
     );
 }

@@ -24,4 +24,5 @@ mod wrapper;
 
 pub use wrapper::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
+    StochasticDelay,
 };

@@ -21,15 +21,27 @@ pub enum StartPolicy {
     Masked,
 }
 
+/// Stochastic observation delays (algorithms.md §0.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StochasticDelay {
+    /// Constant delays only.
+    None,
+    /// "U(1, k)" (DFBT/VDPO): at each decision Δ_t ~ U{1..k} i.i.d., k = `obs_delay`, and the
+    /// agent also receives s_{t−Δ_t} (out-of-order arrival allowed) in `AgentView::fresh`.
+    /// Everything else is the conservative constant-k view: s_{t−k} has surely arrived.
+    IidStaleness,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct DelayConfig {
-    /// Δo: steps between a state and its arrival.
+    /// Δo: steps between a state and its arrival (the bound k under `IidStaleness`).
     pub obs_delay: usize,
     /// Δa: steps between sending an action and its application.
     pub action_delay: usize,
     pub start: StartPolicy,
     /// Δτ < Δ: also build AD-RL's auxiliary views from the same index in each transition.
     pub aux_delay: Option<usize>,
+    pub stochastic: StochasticDelay,
 }
 
 impl DelayConfig {
@@ -40,6 +52,7 @@ impl DelayConfig {
             action_delay: 0,
             start: StartPolicy::RandomPad,
             aux_delay: None,
+            stochastic: StochasticDelay::None,
         }
     }
     /// Δ = Δo + Δa.
@@ -59,8 +72,10 @@ pub struct AgentView {
     /// For each of the Δ action slots: is it a real past action (false only for `Masked`
     /// padding)?
     pub mask: Vec<bool>,
-    /// The delay of `observed` (constant here; the stochastic modes expose the current one).
+    /// The delay of `observed`.
     pub delay: usize,
+    /// Under `IidStaleness`: this decision's delay Δ_t ∈ 1..=k and ŝ_{t−Δ_t}.
+    pub fresh: Option<(usize, Vec<f32>)>,
 }
 
 impl AgentView {
@@ -145,6 +160,9 @@ impl DelayedEnv {
                 message: m,
             })
         };
+        if cfg.stochastic == StochasticDelay::IidStaleness && cfg.obs_delay == 0 {
+            return bad("i.i.d. staleness U(1, k) needs an observation delay bound k >= 1".into());
+        }
         if let Some(tau) = cfg.aux_delay
             && tau >= cfg.total().max(1)
         {
@@ -261,6 +279,7 @@ impl DelayedEnv {
             actions,
             mask,
             delay,
+            fresh: None,
         }
     }
 
@@ -297,7 +316,18 @@ impl DelayedEnv {
             }
             self.first_decision = self.t;
         }
-        self.view_at(self.t, delta)
+        self.agent_view()
+    }
+
+    /// The agent's view at the current decision, with a fresh observation under `IidStaleness`.
+    fn agent_view(&mut self) -> AgentView {
+        let mut v = self.view_at(self.t, self.cfg.total());
+        if self.cfg.stochastic == StochasticDelay::IidStaleness && self.cfg.obs_delay > 0 {
+            let d = self.rng.random_range(1..=self.cfg.obs_delay);
+            let j = self.t as isize - d as isize - self.cfg.action_delay as isize;
+            v.fresh = Some((d, self.effective_state(j).to_vec()));
+        }
+        v
     }
 
     fn validate(&self, a: &Action) -> Result<(), EnvError> {
@@ -351,7 +381,7 @@ impl DelayedEnv {
             .filter(|&d| d >= self.first_decision)
             .and_then(|d| self.transition(d));
         Ok(DelayedStep {
-            view: self.view_at(t, delta),
+            view: self.agent_view(),
             reward,
             terminated,
             truncated,
