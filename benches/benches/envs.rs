@@ -31,17 +31,29 @@ fn random_action(space: &Space, rng: &mut Xoshiro256PlusPlus) -> Action {
 fn main() {
     let repeats = repeats_arg();
     // the environments themselves
-    for spec in ["acrobot", "cartpole", "pendulum", "lqr"] {
+    for spec in [
+        "acrobot",
+        "cartpole",
+        "pendulum",
+        "lqr",
+        "ib",
+        "ib:actions=discrete",
+    ] {
         let mut env: Box<dyn Env> = EnvSpec::parse(spec).unwrap().build_env().unwrap();
         let space = env.action_space();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
         env.reset(Some(0));
-        let s = bench(&format!("env_step_{spec}"), repeats, 0.2, || {
-            let st = env.step(&random_action(&space, &mut rng)).unwrap();
-            if st.terminated || st.truncated {
-                env.reset(None);
-            }
-        });
+        let s = bench(
+            &format!("env_step_{}", spec.replace([':', '='], "_")),
+            repeats,
+            0.2,
+            || {
+                let st = env.step(&random_action(&space, &mut rng)).unwrap();
+                if st.terminated || st.truncated {
+                    env.reset(None);
+                }
+            },
+        );
         report(
             &s,
             json!({"env": spec, "steps_per_s": 1e6 / s.median_us, "steps_per_s_best": 1e6 / s.min_us}),
