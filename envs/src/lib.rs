@@ -21,6 +21,7 @@ pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
     StochasticDelay,
 };
+pub use delay::{RandomDelayConfig, RandomDelayEnv, RandomDelayStep};
 pub use industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 pub use lqr::{Lqr, LqrConfig, LqrSolution};
 pub use registry::{EnvSpec, catalogue};

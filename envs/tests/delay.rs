@@ -479,3 +479,141 @@ fn iid_staleness_exposes_a_fresh_observation_on_top_of_the_conservative_view() {
         .is_err()
     );
 }
+
+mod monotone_arrival {
+    use super::*;
+    use envs::{RandomDelayConfig, RandomDelayEnv};
+
+    #[test]
+    fn fixed_delays_equal_the_constant_wrapper() {
+        // α ≡ d and κ ≡ 0 (applied one step after sending) is the constant wrapper with
+        // Δo = d, Δa = 1, and no-op start actions on both sides
+        for d in [0usize, 1, 4] {
+            let cfg = RandomDelayConfig {
+                obs_range: (d, d + 1),
+                act_range: (0, 1),
+            };
+            let mut random = RandomDelayEnv::new(acrobot(), cfg).unwrap();
+            let constant_cfg = DelayConfig {
+                obs_delay: d,
+                action_delay: 1,
+                start: StartPolicy::Masked,
+                aux_delay: None,
+                stochastic: StochasticDelay::None,
+            };
+            let mut constant = DelayedEnv::new(acrobot(), constant_cfg).unwrap();
+            let (v0, c0) = (random.reset(Some(8)), constant.reset(Some(8)));
+            assert_eq!(v0.observed, c0.observed);
+            let mut policy = pumping_sequence(8);
+            let mut view = c0;
+            let mut steps = 0;
+            loop {
+                let a = policy(&view);
+                let (r, c) = (random.step(&a).unwrap(), constant.step(&a).unwrap());
+                assert_eq!(
+                    (&r.view.observed, r.reward, r.terminated, r.truncated),
+                    (&c.view.observed, c.reward, c.terminated, c.truncated),
+                    "d={d} step {steps}"
+                );
+                assert_eq!(r.view.delay, d);
+                view = c.view;
+                steps += 1;
+                if c.terminated || c.truncated {
+                    break;
+                }
+            }
+            assert!(
+                random.step(&Action::Discrete(1)).is_err(),
+                "the episode is over for both"
+            );
+        }
+    }
+
+    #[test]
+    fn random_delays_keep_their_invariants() {
+        for (seed, obs_range, act_range) in [
+            (1u64, (0usize, 3usize), (0usize, 2usize)),
+            (2, (1, 6), (0, 4)),
+            (3, (2, 3), (1, 5)),
+        ] {
+            let cfg = RandomDelayConfig {
+                obs_range,
+                act_range,
+            };
+            let mut env = RandomDelayEnv::new(pendulum(), cfg).unwrap();
+            let k = env.buffer_len();
+            assert_eq!(k, obs_range.1 + act_range.1 - 1);
+            env.reset(Some(seed));
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+            let mut steps = Vec::new();
+            let mut sent = Vec::new();
+            loop {
+                let a = Action::F32(vec![rng.random_range(-2.0..2.0)]);
+                let s = env.step(&a).unwrap();
+                sent.push(a);
+                let done = s.terminated || s.truncated;
+                steps.push(s);
+                if done {
+                    break;
+                }
+            }
+            // an undelayed re-run with the actions that were actually applied
+            let tr = undelayed(pendulum(), seed, &env.applied);
+            assert_eq!(tr.rewards.len(), 200);
+            let mut newest = 0usize;
+            for (t, s) in steps.iter().enumerate() {
+                let age = s.view.delay;
+                assert!(
+                    (obs_range.0..obs_range.1).contains(&age),
+                    "age {age} outside {obs_range:?}"
+                );
+                // the observation of age α at step t was produced at step t − α: it is s_{t+1−α}
+                let j = (t + 1).saturating_sub(age).min(200);
+                assert_eq!(s.view.observed, tr.states[j], "seed {seed} step {t}");
+                assert!(j >= newest, "arrival went backwards at step {t}");
+                newest = j;
+                assert_eq!(s.view.actions.len(), k);
+                assert!(s.kappa < k + 1);
+            }
+            // every reward reaches the agent exactly once
+            let received: f64 = steps.iter().map(|s| s.reward).sum();
+            let true_total: f64 = tr.rewards.iter().sum();
+            assert!(
+                (received - true_total).abs() < 1e-9 * true_total.abs(),
+                "{received} vs {true_total}"
+            );
+            assert!(steps.last().unwrap().truncated);
+            // the final observation (or a re-sent copy) arrives within the observation delay range
+            let drain = steps.len() - 200;
+            assert!(
+                (obs_range.0..obs_range.1).contains(&drain),
+                "drained {drain} steps, range {obs_range:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn bad_ranges_and_actions() {
+        assert!(
+            RandomDelayEnv::new(
+                pendulum(),
+                RandomDelayConfig {
+                    obs_range: (2, 2),
+                    act_range: (0, 1)
+                }
+            )
+            .is_err()
+        );
+        let mut env = RandomDelayEnv::new(
+            pendulum(),
+            RandomDelayConfig {
+                obs_range: (0, 2),
+                act_range: (0, 2),
+            },
+        )
+        .unwrap();
+        assert!(env.step(&Action::F32(vec![0.0])).is_err(), "reset first");
+        env.reset(Some(0));
+        assert!(env.step(&Action::F32(vec![f32::NAN])).is_err());
+    }
+}

@@ -20,7 +20,10 @@
 //! agent views x_d and x_{d+1}, and optionally the auxiliary shorter-delay views
 //! x^τ_d, x^τ_{d+1} (AD-RL) built from the same index.
 
+mod random;
 mod wrapper;
+
+pub use random::{RandomDelayConfig, RandomDelayEnv, RandomDelayStep};
 
 pub use wrapper::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,
