@@ -6,8 +6,12 @@
 use crate::acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 use crate::classic::pendulum::{Pendulum, PendulumConfig};
+use crate::core::Action;
 use crate::core::{Env, EnvError};
-use crate::delay::{DelayConfig, DelayedEnv, StartPolicy, StochasticDelay};
+use crate::delay::{
+    AgentView, DelayConfig, DelayedEnv, RandomDelayConfig, RandomDelayEnv, StartPolicy,
+    StochasticDelay,
+};
 use crate::industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 use crate::lqr::{Lqr, LqrConfig};
 
@@ -138,6 +142,8 @@ pub struct EnvSpec {
     pub name: String,
     pub options: Vec<(String, String)>,
     pub delay: DelayConfig,
+    /// `stochastic=monotone`: rlrd-style random delays instead of `delay`.
+    pub random_delay: Option<RandomDelayConfig>,
 }
 
 fn config_error(spec: &str, msg: String) -> EnvError {
@@ -162,6 +168,8 @@ impl EnvSpec {
             })?;
         let mut options = Vec::new();
         let mut delay = DelayConfig::observation(0);
+        let mut monotone = false;
+        let mut ranges = [0usize, 2, 0, 2];
         for kv in rest.split(',').filter(|s| !s.is_empty()) {
             let (k, v) = kv
                 .split_once('=')
@@ -178,14 +186,22 @@ impl EnvSpec {
                     delay.stochastic = match v {
                         "none" => StochasticDelay::None,
                         "iid" => StochasticDelay::IidStaleness,
+                        "monotone" => {
+                            monotone = true;
+                            StochasticDelay::None
+                        }
                         _ => {
                             return Err(config_error(
                                 spec,
-                                format!("option stochastic: `{v}` is not none or iid"),
+                                format!("option stochastic: `{v}` is not none, iid or monotone"),
                             ));
                         }
                     }
                 }
+                "obs_min" => ranges[0] = parse_usize(v)?,
+                "obs_sup" => ranges[1] = parse_usize(v)?,
+                "act_min" => ranges[2] = parse_usize(v)?,
+                "act_sup" => ranges[3] = parse_usize(v)?,
                 "start" => {
                     delay.start = match v {
                         "random" => StartPolicy::RandomPad,
@@ -207,7 +223,16 @@ impl EnvSpec {
                         .options
                         .iter()
                         .map(|o| o.key)
-                        .chain(["delay", "action_delay", "start", "stochastic"])
+                        .chain([
+                            "delay",
+                            "action_delay",
+                            "start",
+                            "stochastic",
+                            "obs_min",
+                            "obs_sup",
+                            "act_min",
+                            "act_sup",
+                        ])
                         .collect();
                     return Err(config_error(
                         spec,
@@ -219,10 +244,22 @@ impl EnvSpec {
                 }
             }
         }
+        let random_delay = monotone.then_some(RandomDelayConfig {
+            obs_range: (ranges[0], ranges[1]),
+            act_range: (ranges[2], ranges[3]),
+        });
+        if random_delay.is_some() && (delay.obs_delay > 0 || delay.action_delay > 0) {
+            return Err(config_error(
+                spec,
+                "stochastic=monotone takes obs_min/obs_sup/act_min/act_sup, not delay/action_delay"
+                    .into(),
+            ));
+        }
         Ok(EnvSpec {
             name: name.to_string(),
             options,
             delay,
+            random_delay,
         })
     }
 
@@ -336,8 +373,48 @@ impl EnvSpec {
         })
     }
 
-    /// The env behind the delay layer (Δ = 0 gives a pass-through wrapper).
+    /// The env behind the constant / i.i.d. delay layer (Δ = 0 gives a pass-through wrapper).
     pub fn build_delayed(&self) -> Result<DelayedEnv, EnvError> {
         DelayedEnv::new(self.build_env()?, self.delay.clone())
+    }
+
+    /// The env behind whichever delay layer the spec asks for.
+    pub fn build_agent_env(&self) -> Result<AgentEnv, EnvError> {
+        Ok(match &self.random_delay {
+            Some(cfg) => AgentEnv::Random(RandomDelayEnv::new(self.build_env()?, cfg.clone())?),
+            None => AgentEnv::Constant(self.build_delayed()?),
+        })
+    }
+}
+
+/// A delayed env as the agent sees it, whichever delay layer is underneath.
+pub enum AgentEnv {
+    Constant(DelayedEnv),
+    Random(RandomDelayEnv),
+}
+
+impl AgentEnv {
+    pub fn name(&self) -> &str {
+        match self {
+            AgentEnv::Constant(e) => e.name(),
+            AgentEnv::Random(e) => e.name(),
+        }
+    }
+    pub fn reset(&mut self, seed: Option<u64>) -> AgentView {
+        match self {
+            AgentEnv::Constant(e) => e.reset(seed),
+            AgentEnv::Random(e) => e.reset(seed),
+        }
+    }
+    /// (view, reward, terminated, truncated)
+    pub fn step(&mut self, a: &Action) -> Result<(AgentView, f64, bool, bool), EnvError> {
+        match self {
+            AgentEnv::Constant(e) => e
+                .step(a)
+                .map(|s| (s.view, s.reward, s.terminated, s.truncated)),
+            AgentEnv::Random(e) => e
+                .step(a)
+                .map(|s| (s.view, s.reward, s.terminated, s.truncated)),
+        }
     }
 }

@@ -269,7 +269,7 @@ fn env_specs_parse_build_and_reject_bad_options() {
             .to_string()
     };
     assert!(err("walker").contains("unknown environment `walker` (known: acrobot"));
-    assert!(err("cartpole:colour=red").contains("unknown option `colour` for cartpole (options: integrator, sutton_barto, max_steps, delay, action_delay, start, stochastic)"));
+    assert!(err("cartpole:colour=red").contains("unknown option `colour` for cartpole (options: integrator, sutton_barto, max_steps, delay, action_delay, start, stochastic, obs_min, obs_sup, act_min, act_sup)"));
     assert!(err("pendulum:delay=x").contains("option delay: `x` is not a whole number"));
     assert!(err("acrobot:variant=weird").contains("option variant: `weird` is not book or nips"));
     assert!(err("cartpole:max_steps").contains("is not key=value"));
@@ -282,4 +282,28 @@ fn env_specs_parse_build_and_reject_bad_options() {
         assert_eq!(a.step(&actions).unwrap(), b.step(&actions).unwrap());
     }
     assert!(a.step(&actions[..3]).is_err());
+}
+
+#[test]
+fn monotone_random_delays_from_a_spec() {
+    use envs::EnvSpec;
+    use envs::registry::AgentEnv;
+    let spec =
+        EnvSpec::parse("pendulum:stochastic=monotone,obs_min=1,obs_sup=4,act_sup=3").unwrap();
+    let cfg = spec.random_delay.clone().unwrap();
+    assert_eq!((cfg.obs_range, cfg.act_range), ((1, 4), (0, 3)));
+    let mut env = spec.build_agent_env().unwrap();
+    assert!(matches!(env, AgentEnv::Random(_)));
+    let v = env.reset(Some(0));
+    assert_eq!(v.actions.len(), 4 + 3 - 1);
+    let (view, _, _, _) = env.step(&Action::F32(vec![0.5])).unwrap();
+    assert!((1..4).contains(&view.delay));
+    assert!(EnvSpec::parse("pendulum:stochastic=monotone,delay=2").is_err());
+    assert!(matches!(
+        EnvSpec::parse("pendulum:delay=2")
+            .unwrap()
+            .build_agent_env()
+            .unwrap(),
+        AgentEnv::Constant(_)
+    ));
 }

@@ -36,16 +36,17 @@ pub fn run_fixed_policy(
     max_steps: Option<usize>,
     seed: u64,
 ) -> Result<ReturnStats, EnvError> {
-    let mut env = spec.build_delayed()?;
-    let space = env.action_space().clone();
-    let zero = match (&space, env.inner().noop_action()) {
+    let inner = spec.build_env()?;
+    let (space, noop) = (inner.action_space(), inner.noop_action());
+    let mut env = spec.build_agent_env()?;
+    let zero = match (&space, noop) {
         (_, Some(a)) => Some(a),
         (Space::Box { low, .. }, None) => Some(Action::F32(vec![0.0; low.len()])),
         (Space::Discrete(_), None) => None,
     };
     if policy == FixedPolicy::Zero && zero.is_none() {
         return Err(EnvError::InvalidConfig {
-            env: env.inner().name().into(),
+            env: inner.name().into(),
             message: "has no zero (no-op) action; use --policy random".into(),
         });
     }
@@ -75,10 +76,10 @@ pub fn run_fixed_policy(
                     ),
                 },
             };
-            let s = env.step(&a)?;
-            ret += s.reward;
+            let (_, reward, terminated, truncated) = env.step(&a)?;
+            ret += reward;
             len += 1;
-            if s.terminated || s.truncated || max_steps.is_some_and(|m| len >= m) {
+            if terminated || truncated || max_steps.is_some_and(|m| len >= m) {
                 break;
             }
         }

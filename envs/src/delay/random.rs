@@ -118,6 +118,12 @@ impl RandomDelayEnv {
     pub fn name(&self) -> &str {
         &self.name
     }
+    pub fn action_space(&self) -> &Space {
+        &self.space
+    }
+    pub fn inner(&self) -> &dyn Env {
+        self.env.as_ref()
+    }
     /// K = α_sup + κ_sup − 1 actions in the view.
     pub fn buffer_len(&self) -> usize {
         self.cfg.obs_range.1 + self.cfg.act_range.1 - 1
