@@ -5,28 +5,10 @@
 //!     cargo bench -p delayrl-benches --bench envs [-- --repeats 15]
 
 use delayrl_benches::{bench, repeats_arg, report};
-use envs::{Action, Env, EnvSpec, Space};
+use envs::{Env, EnvSpec};
+use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
 use serde_json::json;
-
-fn random_action(space: &Space, rng: &mut Xoshiro256PlusPlus) -> Action {
-    match space {
-        Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
-        Space::Box { low, high } => Action::F32(
-            low.iter()
-                .zip(high)
-                .map(|(&l, &h)| {
-                    if l.is_finite() {
-                        rng.random_range(l..h) as f32
-                    } else {
-                        rng.random_range(-1.0..1.0f32)
-                    }
-                })
-                .collect(),
-        ),
-    }
-}
 
 fn main() {
     let repeats = repeats_arg();
@@ -48,7 +30,7 @@ fn main() {
             repeats,
             0.2,
             || {
-                let st = env.step(&random_action(&space, &mut rng)).unwrap();
+                let st = env.step(&space.sample(&mut rng)).unwrap();
                 if st.terminated || st.truncated {
                     env.reset(None);
                 }
@@ -70,7 +52,7 @@ fn main() {
             repeats,
             0.2,
             || {
-                let st = env.step(&random_action(&space, &mut rng)).unwrap();
+                let st = env.step(&space.sample(&mut rng)).unwrap();
                 if st.terminated || st.truncated {
                     env.reset(None);
                 }

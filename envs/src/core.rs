@@ -30,6 +30,27 @@ impl Space {
             Space::Box { low, .. } => low.len(),
         }
     }
+    /// A uniformly random action: an index for a discrete space, each box dimension uniform
+    /// in its bounds (an unbounded dimension, e.g. the LQR's, in [−1, 1)), as f32.
+    pub fn sample(&self, rng: &mut impl rand::Rng) -> Action {
+        use rand::RngExt;
+        match self {
+            Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
+            Space::Box { low, high } => Action::F32(
+                low.iter()
+                    .zip(high)
+                    .map(|(&l, &h)| {
+                        let (l, h) = if l.is_finite() && h.is_finite() {
+                            (l, h)
+                        } else {
+                            (-1.0, 1.0)
+                        };
+                        rng.random_range(l..h) as f32
+                    })
+                    .collect(),
+            ),
+        }
+    }
     /// Number of actions of a discrete space.
     pub fn n(&self) -> Option<usize> {
         match self {

@@ -189,8 +189,10 @@ fn lr_schedules() {
     assert_eq!((s.at(0), s.at(5), s.at(10), s.at(20)), (1.0, 0.5, 0.0, 0.0));
 }
 
+/// A path in a directory of its own: the tests run in parallel, and the round-trip test
+/// checks that its directory holds no temporary file afterwards.
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("delayrl-nn-test-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("delayrl-nn-test-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }

@@ -2,8 +2,8 @@
 //! return Ret_rand of normalised scores, and a statistical check of an environment.
 
 use envs::{Action, EnvError, EnvSpec, Space};
+use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -58,23 +58,7 @@ pub fn run_fixed_policy(
         loop {
             let a = match policy {
                 FixedPolicy::Zero => zero.clone().unwrap(),
-                FixedPolicy::Random => match &space {
-                    Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
-                    Space::Box { low, high } => Action::F32(
-                        low.iter()
-                            .zip(high)
-                            .map(|(&l, &h)| {
-                                // an unbounded dimension (LQR) samples a standard normal scale
-                                let (l, h) = if l.is_finite() && h.is_finite() {
-                                    (l, h)
-                                } else {
-                                    (-1.0, 1.0)
-                                };
-                                rng.random_range(l..h) as f32
-                            })
-                            .collect(),
-                    ),
-                },
+                FixedPolicy::Random => space.sample(&mut rng),
             };
             let (_, reward, terminated, truncated) = env.step(&a)?;
             ret += reward;

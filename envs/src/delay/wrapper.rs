@@ -221,15 +221,7 @@ impl DelayedEnv {
     }
 
     fn random_action(&mut self) -> Action {
-        match &self.action_space {
-            Space::Discrete(n) => Action::Discrete(self.rng.random_range(0..*n)),
-            Space::Box { low, high } => Action::F32(
-                low.iter()
-                    .zip(high)
-                    .map(|(&l, &h)| self.rng.random_range(l..h) as f32)
-                    .collect(),
-            ),
-        }
+        self.action_space.sample(&mut self.rng)
     }
 
     fn encode(&self, a: &Action, out: &mut Vec<f32>) {
