@@ -1,5 +1,6 @@
 //! Replay, RL algorithms, delayed-RL methods and the `delayrl` command line.
 #![forbid(unsafe_code)]
 
+pub mod buffers;
 pub mod demo;
 pub mod rollout;
