@@ -3,4 +3,7 @@
 
 pub mod buffers;
 pub mod demo;
+pub mod dqn;
 pub mod rollout;
+pub mod schedule;
+pub mod trainer;

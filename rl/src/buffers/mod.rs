@@ -11,3 +11,54 @@ pub use nstep::NStep;
 pub use prioritized::{PrioritizedReplay, Priority};
 pub use replay::{Batch, ReplayBuffer, Transition};
 pub use sum_tree::{MinTree, SumTree};
+
+use rand::Rng;
+
+/// The replay an off-policy learner samples from: uniform or prioritised.
+pub enum Replay {
+    Uniform(ReplayBuffer),
+    Prioritized(PrioritizedReplay),
+}
+
+impl Replay {
+    pub fn len(&self) -> usize {
+        match self {
+            Replay::Uniform(b) => b.len(),
+            Replay::Prioritized(p) => p.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn push(&mut self, t: &Transition) {
+        match self {
+            Replay::Uniform(b) => {
+                b.push(t);
+            }
+            Replay::Prioritized(p) => {
+                p.push(t);
+            }
+        }
+    }
+    /// A batch and, for prioritised replay, its importance weights `[B, 1]`.
+    pub fn sample(
+        &mut self,
+        batch: usize,
+        beta: f64,
+        rng: &mut impl Rng,
+    ) -> (Batch, Option<autograd::Tensor>) {
+        match self {
+            Replay::Uniform(b) => (b.sample(batch, rng), None),
+            Replay::Prioritized(p) => {
+                let (b, w) = p.sample(batch, beta, rng);
+                (b, Some(w))
+            }
+        }
+    }
+    /// Writes back |δ| for prioritised replay; nothing for uniform.
+    pub fn update_priorities(&mut self, indices: &[usize], td_errors: &[f64]) {
+        if let Replay::Prioritized(p) = self {
+            p.update(indices, td_errors);
+        }
+    }
+}

@@ -1,0 +1,244 @@
+//! DQN (Mnih et al. 2015) and Double DQN (van Hasselt et al. 2016), algorithms.md §1–§3.
+//!
+//! Target  y = r^(n) + γ^n (1 − d) · Q̄(s', a*),
+//!   a* = argmax_a Q̄(s', a)   (DQN)   or   argmax_a Q_θ(s', a)   (Double DQN: the online
+//!   network chooses, the target network scores);
+//! loss    mean_i w_i · ℓ(Q_θ(s_i, a_i) − y_i), ℓ = Huber(1) or squared error, w_i the PER
+//!   importance weights (1 without PER); |δ_i| goes back to the replay as priority.
+//! Targets come from hard copies every `target_period` steps, or Polyak averaging.
+
+use autograd::{Graph, Tensor};
+use nn::heads::greedy;
+use nn::optim::{Adam, AdamConfig, Optimizer};
+use nn::{Activation, Linear, Mlp, MlpConfig, Module, hard_update, impl_module, soft_update};
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::buffers::Batch;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum TdLoss {
+    Huber,
+    Mse,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum TargetUpdate {
+    /// Copy the online network every this many environment steps.
+    Hard { period: u64 },
+    /// θ̄ ← τθ + (1 − τ)θ̄ after every update.
+    Polyak { tau: f64 },
+}
+
+/// Defaults: the settings verified on CartPole in algorithms.md §21.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DqnConfig {
+    /// Hidden layer sizes of the Q-network.
+    pub hidden: Vec<usize>,
+    pub lr: f64,
+    pub gamma: f64,
+    pub batch_size: usize,
+    pub loss: TdLoss,
+    pub target: TargetUpdate,
+    /// Double DQN target.
+    pub double: bool,
+    /// Dueling head: Q = V + A − mean(A).
+    pub dueling: bool,
+    /// Global gradient-norm clip (None: off).
+    pub max_grad_norm: Option<f64>,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            hidden: vec![120, 84],
+            lr: 5e-4,
+            gamma: 0.99,
+            batch_size: 128,
+            loss: TdLoss::Huber,
+            target: TargetUpdate::Hard { period: 500 },
+            double: false,
+            dueling: false,
+            max_grad_norm: Some(10.0),
+        }
+    }
+}
+
+/// A Q-network: an MLP trunk, optionally with a dueling head.
+#[derive(Clone, Debug)]
+pub struct QNetwork {
+    pub trunk: Mlp,
+    /// Dueling: the value head V(s); the trunk's last layer is then the advantage head.
+    pub value: Option<Linear>,
+}
+impl_module!(f32: QNetwork { trunk, value });
+
+impl QNetwork {
+    pub fn new(
+        obs_dim: usize,
+        actions: usize,
+        hidden: &[usize],
+        dueling: bool,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let mut sizes = vec![obs_dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(actions);
+        let trunk = MlpConfig::new(&sizes).hidden(Activation::Relu).build(rng);
+        let last_hidden = *sizes.iter().rev().nth(1).unwrap();
+        let value = dueling.then(|| Linear::new(last_hidden, 1, true, nn::Init::TorchDefault, rng));
+        QNetwork { trunk, value }
+    }
+    /// obs `[B, obs_dim]` -> Q `[B, actions]`
+    pub fn forward<'a>(&'a self, g: &mut Graph<'a>, obs: autograd::Var) -> autograd::Var {
+        let Some(value) = &self.value else {
+            return self.trunk.forward(g, obs);
+        };
+        // run the trunk's hidden layers, then both heads on the last hidden features
+        let n = self.trunk.layers.len();
+        let mut h = obs;
+        for layer in &self.trunk.layers[..n - 1] {
+            h = layer.forward(g, h);
+            h = g.relu(h);
+        }
+        let adv = self.trunk.layers[n - 1].forward(g, h);
+        let v = value.forward(g, h);
+        let mean_adv = g.mean_last(adv);
+        let centred = g.sub(adv, mean_adv);
+        g.add(v, centred)
+    }
+    /// Q-values for a batch of observations, no tape.
+    pub fn q_values(&self, obs: &Tensor) -> Vec<f32> {
+        let mut g = Graph::inference();
+        let x = g.constant_ref(obs);
+        let q = self.forward(&mut g, x);
+        g.data(q).to_vec()
+    }
+}
+
+/// What one update did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DqnStats {
+    pub loss: f32,
+    pub mean_q: f32,
+    /// |δ_i| per sample, for prioritised replay.
+    pub td_errors: Vec<f64>,
+}
+
+pub struct Dqn {
+    pub cfg: DqnConfig,
+    pub q: QNetwork,
+    pub q_target: QNetwork,
+    pub opt: Adam,
+    pub actions: usize,
+}
+
+impl Dqn {
+    pub fn new(obs_dim: usize, actions: usize, cfg: DqnConfig, rng: &mut impl Rng) -> Self {
+        let q = QNetwork::new(obs_dim, actions, &cfg.hidden, cfg.dueling, rng);
+        let q_target = q.clone();
+        let opt = Adam::new(&q, AdamConfig::lr(cfg.lr));
+        Dqn {
+            cfg,
+            q,
+            q_target,
+            opt,
+            actions,
+        }
+    }
+
+    /// ε-greedy action for one observation.
+    pub fn act(&self, obs: &[f32], epsilon: f64, rng: &mut impl Rng) -> usize {
+        if rng.random::<f64>() < epsilon {
+            return rng.random_range(0..self.actions);
+        }
+        let q = self
+            .q
+            .q_values(&Tensor::from_vec([1, obs.len()], obs.to_vec()));
+        greedy(&q, self.actions)[0]
+    }
+
+    /// One gradient step on `batch` (with PER importance weights if given).
+    pub fn update(&mut self, batch: &Batch, weights: Option<&Tensor>) -> DqnStats {
+        let b = batch.indices.len();
+        let n = self.actions;
+        // y = r + γ^n (1 − d) Q̄(s', a*), a* from the target (DQN) or online (Double DQN) net
+        let next_target = self.q_target.q_values(&batch.next_obs);
+        let next_choice = if self.cfg.double {
+            greedy(&self.q.q_values(&batch.next_obs), n)
+        } else {
+            greedy(&next_target, n)
+        };
+        let targets: Vec<f32> = (0..b)
+            .map(|i| {
+                let bootstrap = next_target[i * n + next_choice[i]];
+                let (r, d, disc) = (
+                    batch.rewards.data()[i],
+                    batch.dones.data()[i],
+                    batch.discounts.data()[i],
+                );
+                r + disc * (1.0 - d) * bootstrap
+            })
+            .collect();
+        let actions = batch.discrete_actions();
+        let (grads, stats) = {
+            let mut g = Graph::new();
+            let obs = g.constant_ref(&batch.obs);
+            let q_all = self.q.forward(&mut g, obs);
+            let q = g.gather_last(q_all, &actions); // Q_θ(s, a)  [B, 1]
+            let y = g.constant(Tensor::from_vec([b, 1], targets));
+            let td = g.sub(q, y);
+            let td_errors: Vec<f64> = g.data(td).iter().map(|&v| v.abs() as f64).collect();
+            let per_sample = match self.cfg.loss {
+                // Huber with δ = 1: ½δ² inside, |δ| − ½ outside
+                TdLoss::Huber => {
+                    let a = g.abs(td);
+                    let quad = g.square(td);
+                    let quad = g.mul_scalar(quad, 0.5);
+                    let lin = g.add_scalar(a, -0.5);
+                    let inside: Vec<bool> = g.data(a).iter().map(|&v| v <= 1.0).collect();
+                    g.where_(&inside, quad, lin)
+                }
+                TdLoss::Mse => g.square(td),
+            };
+            let weighted = match weights {
+                Some(w) => {
+                    let w = g.constant_ref(w);
+                    g.mul(per_sample, w)
+                }
+                None => per_sample,
+            };
+            let loss = g.mean(weighted);
+            let stats = DqnStats {
+                loss: g.item(loss),
+                mean_q: g.data(q).iter().sum::<f32>() / b as f32,
+                td_errors,
+            };
+            (g.backward(loss), stats)
+        };
+        let mut grads = grads;
+        if let Some(max) = self.cfg.max_grad_norm {
+            grads.clip_global_norm(max as f32);
+        }
+        self.opt.step(&mut self.q, &grads);
+        if let TargetUpdate::Polyak { tau } = self.cfg.target {
+            soft_update(&mut self.q_target, &self.q, tau);
+        }
+        stats
+    }
+
+    /// Hard target copy when a period boundary is reached (call once per env step).
+    pub fn on_env_step(&mut self, step: u64) {
+        if let TargetUpdate::Hard { period } = self.cfg.target
+            && period > 0
+            && step.is_multiple_of(period)
+        {
+            hard_update(&mut self.q_target, &self.q);
+        }
+    }
+
+    /// Number of trainable scalars.
+    pub fn num_params(&self) -> usize {
+        self.q.num_params()
+    }
+}
