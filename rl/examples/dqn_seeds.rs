@@ -6,7 +6,8 @@
 
 use envs::EnvSpec;
 use rl::dqn::DqnConfig;
-use rl::trainer::{OffPolicyConfig, train_dqn};
+use rl::dqn::dqn_for;
+use rl::trainer::{OffPolicyConfig, train};
 
 fn main() {
     let which = std::env::args().nth(1).unwrap_or_else(|| "cartpole".into());
@@ -30,7 +31,9 @@ fn main() {
             lr_final_fraction: if decay { 0.0 } else { 1.0 },
             ..Default::default()
         };
-        let (_, evals) = train_dqn(&EnvSpec::parse(spec).unwrap(), dqn, &cfg).unwrap();
+        let spec = EnvSpec::parse(spec).unwrap();
+        let mut agent = dqn_for(&spec, dqn, seed).unwrap();
+        let evals = train(&spec, &mut agent, &cfg).unwrap();
         let last = evals.last().unwrap();
         let curve: Vec<String> = evals.iter().map(|e| format!("{:.0}", e.mean)).collect();
         println!(

@@ -15,6 +15,8 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::buffers::Batch;
+use crate::schedule::Linear as LinearSchedule;
+use crate::trainer::OffPolicyAgent;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TdLoss {
@@ -46,6 +48,8 @@ pub struct DqnConfig {
     pub dueling: bool,
     /// Global gradient-norm clip (None: off).
     pub max_grad_norm: Option<f64>,
+    /// ε of ε-greedy over env steps.
+    pub epsilon: LinearSchedule,
 }
 
 impl Default for DqnConfig {
@@ -60,6 +64,11 @@ impl Default for DqnConfig {
             double: false,
             dueling: false,
             max_grad_norm: Some(10.0),
+            epsilon: LinearSchedule {
+                start: 1.0,
+                end: 0.05,
+                steps: 10_000,
+            },
         }
     }
 }
@@ -241,4 +250,67 @@ impl Dqn {
     pub fn num_params(&self) -> usize {
         self.q.num_params()
     }
+}
+
+impl OffPolicyAgent for Dqn {
+    fn act(
+        &mut self,
+        obs: &[f32],
+        step: u64,
+        explore: bool,
+        rng: &mut rand::rngs::Xoshiro256PlusPlus,
+    ) -> envs::Action {
+        let eps = if explore {
+            self.cfg.epsilon.at(step)
+        } else {
+            0.0
+        };
+        envs::Action::Discrete(Dqn::act(self, obs, eps, rng))
+    }
+    fn encode_action(&self, a: &envs::Action) -> Vec<f32> {
+        match a {
+            envs::Action::Discrete(i) => vec![*i as f32],
+            other => panic!("DQN needs discrete actions, got {other}"),
+        }
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn batch_size(&self) -> usize {
+        self.cfg.batch_size
+    }
+    fn gamma(&self) -> f64 {
+        self.cfg.gamma
+    }
+    fn update(
+        &mut self,
+        batch: &Batch,
+        weights: Option<&Tensor>,
+        _step: u64,
+        _rng: &mut rand::rngs::Xoshiro256PlusPlus,
+    ) -> Vec<f64> {
+        Dqn::update(self, batch, weights).td_errors
+    }
+    fn on_env_step(&mut self, step: u64) {
+        Dqn::on_env_step(self, step)
+    }
+    fn set_lr_fraction(&mut self, fraction: f64) {
+        self.opt.set_lr(self.cfg.lr * fraction);
+    }
+}
+
+/// A DQN agent for `spec`'s discrete action space and augmented observation.
+pub fn dqn_for(spec: &envs::EnvSpec, cfg: DqnConfig, seed: u64) -> Result<Dqn, envs::EnvError> {
+    let env = spec.build_delayed()?;
+    let actions = match env.action_space() {
+        envs::Space::Discrete(n) => *n,
+        envs::Space::Box { .. } => {
+            return Err(envs::EnvError::InvalidConfig {
+                env: env.name().into(),
+                message: "DQN needs a discrete action space".into(),
+            });
+        }
+    };
+    let mut rng = <rand::rngs::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(seed);
+    Ok(Dqn::new(env.augmented_dim(), actions, cfg, &mut rng))
 }

@@ -7,15 +7,42 @@
 //! This is the first piece of the shared trainer; checkpoints, resume, logs and curves
 //! arrive with the `train` command.
 
+use autograd::Tensor;
 use envs::{Action, EnvError, EnvSpec, Space};
+use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
-use crate::buffers::{NStep, PrioritizedReplay, Priority, Replay, ReplayBuffer, Transition};
-use crate::dqn::{Dqn, DqnConfig};
-use crate::schedule::Linear;
+use crate::buffers::{Batch, NStep, PrioritizedReplay, Priority, Replay, ReplayBuffer, Transition};
 
+/// What the loop needs from a learner. The algorithm's update stays in its own file.
+pub trait OffPolicyAgent {
+    /// Action for the agent's (augmented) observation; `explore` false = deterministic.
+    fn act(
+        &mut self,
+        obs: &[f32],
+        step: u64,
+        explore: bool,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Action;
+    /// How an action is stored in replay: its values (continuous) or its index (discrete).
+    fn encode_action(&self, a: &Action) -> Vec<f32>;
+    fn action_dim(&self) -> usize;
+    fn batch_size(&self) -> usize;
+    fn gamma(&self) -> f64;
+    /// One update on a batch (PER weights if any); returns |δ| per sample for priorities.
+    fn update(
+        &mut self,
+        batch: &Batch,
+        weights: Option<&Tensor>,
+        step: u64,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Vec<f64>;
+    /// Called after every env step (hard target copies and the like).
+    fn on_env_step(&mut self, _step: u64) {}
+    /// Scales every learning rate to `fraction` of its configured value.
+    fn set_lr_fraction(&mut self, _fraction: f64) {}
+}
 #[derive(Clone, Debug)]
 pub struct PerConfig {
     pub alpha: f64,
@@ -30,7 +57,6 @@ pub struct OffPolicyConfig {
     pub train_freq: u64,
     pub buffer_size: usize,
     pub n_step: usize,
-    pub epsilon: Linear,
     pub per: Option<PerConfig>,
     pub eval_every: u64,
     pub eval_episodes: usize,
@@ -50,11 +76,6 @@ impl Default for OffPolicyConfig {
             train_freq: 4,
             buffer_size: 100_000,
             n_step: 1,
-            epsilon: Linear {
-                start: 1.0,
-                end: 0.05,
-                steps: 10_000,
-            },
             per: None,
             eval_every: 10_000,
             eval_episodes: 10,
@@ -91,9 +112,9 @@ fn stats(step: u64, returns: &mut [f64]) -> Evaluation {
     }
 }
 
-/// Greedy returns of `agent` over `episodes` episodes of `spec`, seeds `seed + i`.
-pub fn evaluate(
-    agent: &Dqn,
+/// Deterministic returns of `agent` over `episodes` episodes of `spec`, seeds `seed + i`.
+pub fn evaluate<A: OffPolicyAgent>(
+    agent: &mut A,
     spec: &EnvSpec,
     episodes: usize,
     seed: u64,
@@ -106,8 +127,8 @@ pub fn evaluate(
         let mut view = env.reset(Some(seed.wrapping_add(ep as u64)));
         let mut ret = 0.0;
         loop {
-            let a = agent.act(&view.augmented(), 0.0, &mut rng);
-            let s = env.step(&Action::Discrete(a))?;
+            let a = agent.act(&view.augmented(), step, false, &mut rng);
+            let s = env.step(&a)?;
             ret += s.reward;
             view = s.view;
             if s.terminated || s.truncated {
@@ -119,54 +140,47 @@ pub fn evaluate(
     Ok(stats(step, &mut returns))
 }
 
-/// Trains a DQN / Double DQN agent on `spec`; returns the agent and every evaluation
-/// (the last one at `total_steps`).
-pub fn train_dqn(
+/// Trains `agent` on `spec`; returns every evaluation (the last one at `total_steps`).
+/// Uniformly random actions until `learning_starts`, then the agent's own.
+pub fn train<A: OffPolicyAgent>(
     spec: &EnvSpec,
-    dqn: DqnConfig,
+    agent: &mut A,
     cfg: &OffPolicyConfig,
-) -> Result<(Dqn, Vec<Evaluation>), EnvError> {
+) -> Result<Vec<Evaluation>, EnvError> {
     let mut env = spec.build_delayed()?;
-    let actions = match env.action_space() {
-        Space::Discrete(n) => *n,
-        Space::Box { .. } => {
-            return Err(EnvError::InvalidConfig {
-                env: env.name().into(),
-                message: "DQN needs a discrete action space".into(),
-            });
-        }
-    };
+    let space: Space = env.action_space().clone();
     let obs_dim = env.augmented_dim();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
-    let mut agent = Dqn::new(obs_dim, actions, dqn, &mut rng);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x7E57_0F_C0DE);
     let mut replay = match &cfg.per {
-        None => Replay::Uniform(ReplayBuffer::new(cfg.buffer_size, obs_dim, 1)),
+        None => Replay::Uniform(ReplayBuffer::new(
+            cfg.buffer_size,
+            obs_dim,
+            agent.action_dim(),
+        )),
         Some(p) => Replay::Prioritized(PrioritizedReplay::new(
             cfg.buffer_size,
             obs_dim,
-            1,
+            agent.action_dim(),
             p.alpha,
             p.priority,
         )),
     };
-    let gamma = agent.cfg.gamma;
-    let mut nstep = NStep::new(cfg.n_step, gamma);
+    let mut nstep = NStep::new(cfg.n_step, agent.gamma());
     let mut evals = Vec::new();
     let mut view = env.reset(Some(cfg.seed));
     for step in 1..=cfg.total_steps {
         let x = view.augmented();
         let a = if step <= cfg.learning_starts {
-            rng.random_range(0..actions)
+            space.sample(&mut rng)
         } else {
-            agent.act(&x, cfg.epsilon.at(step), &mut rng)
+            agent.act(&x, step, true, &mut rng)
         };
-        let s = env.step(&Action::Discrete(a))?;
-        let next = s.view.augmented();
+        let s = env.step(&a)?;
         let t = Transition {
             obs: x,
-            action: vec![a as f32],
+            action: agent.encode_action(&a),
             reward: s.reward as f32,
-            next_obs: next,
+            next_obs: s.view.augmented(),
             terminated: s.terminated,
             discount: 0.0,
         };
@@ -180,23 +194,23 @@ pub fn train_dqn(
         };
         if step > cfg.learning_starts
             && step.is_multiple_of(cfg.train_freq)
-            && replay.len() >= agent.cfg.batch_size
+            && replay.len() >= agent.batch_size()
         {
-            // β anneals linearly to 1 over training (PER)
-            let beta = cfg.per.as_ref().map_or(1.0, |p| {
-                p.beta0 + (1.0 - p.beta0) * step as f64 / cfg.total_steps as f64
-            });
+            // β anneals linearly to 1 over training (PER); the learning rate optionally decays
             let frac = step as f64 / cfg.total_steps as f64;
-            let lr = agent.cfg.lr * (1.0 - (1.0 - cfg.lr_final_fraction) * frac);
-            nn::Optimizer::set_lr(&mut agent.opt, lr);
-            let (batch, weights) = replay.sample(agent.cfg.batch_size, beta, &mut rng);
-            let st = agent.update(&batch, weights.as_ref());
-            replay.update_priorities(&batch.indices, &st.td_errors);
+            let beta = cfg
+                .per
+                .as_ref()
+                .map_or(1.0, |p| p.beta0 + (1.0 - p.beta0) * frac);
+            agent.set_lr_fraction(1.0 - (1.0 - cfg.lr_final_fraction) * frac);
+            let (batch, weights) = replay.sample(agent.batch_size(), beta, &mut rng);
+            let td = agent.update(&batch, weights.as_ref(), step, &mut rng);
+            replay.update_priorities(&batch.indices, &td);
         }
         agent.on_env_step(step);
         if step.is_multiple_of(cfg.eval_every) || step == cfg.total_steps {
             evals.push(evaluate(
-                &agent,
+                agent,
                 spec,
                 cfg.eval_episodes,
                 cfg.seed.wrapping_add(1_000_003),
@@ -204,5 +218,5 @@ pub fn train_dqn(
             )?);
         }
     }
-    Ok((agent, evals))
+    Ok(evals)
 }

@@ -5,8 +5,9 @@ use envs::EnvSpec;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rl::buffers::{ReplayBuffer, Transition};
+use rl::dqn::dqn_for;
 use rl::dqn::{Dqn, DqnConfig, QNetwork, TdLoss};
-use rl::trainer::{OffPolicyConfig, train_dqn};
+use rl::trainer::{OffPolicyConfig, train};
 
 fn batch_of(ts: &[Transition]) -> rl::buffers::Batch {
     let mut b = ReplayBuffer::new(ts.len(), ts[0].obs.len(), 1);
@@ -140,12 +141,9 @@ fn dqn_solves_cartpole_within_150k_steps() {
         seed: 1,
         ..Default::default()
     };
-    let (_, evals) = train_dqn(
-        &EnvSpec::parse("cartpole").unwrap(),
-        DqnConfig::default(),
-        &cfg,
-    )
-    .unwrap();
+    let spec = EnvSpec::parse("cartpole").unwrap();
+    let mut agent = dqn_for(&spec, DqnConfig::default(), cfg.seed).unwrap();
+    let evals = train(&spec, &mut agent, &cfg).unwrap();
     let best = evals.iter().map(|e| e.mean).fold(f64::MIN, f64::max);
     assert_eq!(evals.len(), 15);
     assert!(
