@@ -150,7 +150,7 @@ pub fn train<A: OffPolicyAgent>(
     let mut env = spec.build_delayed()?;
     let space: Space = env.action_space().clone();
     let obs_dim = env.augmented_dim();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x7E57_0F_C0DE);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x007E_570F_C0DE);
     let mut replay = match &cfg.per {
         None => Replay::Uniform(ReplayBuffer::new(
             cfg.buffer_size,
