@@ -5,5 +5,6 @@ pub mod buffers;
 pub mod demo;
 pub mod dqn;
 pub mod rollout;
+pub mod sac;
 pub mod schedule;
 pub mod trainer;
