@@ -301,16 +301,13 @@ impl OffPolicyAgent for Dqn {
 
 /// A DQN agent for `spec`'s discrete action space and augmented observation.
 pub fn dqn_for(spec: &envs::EnvSpec, cfg: DqnConfig, seed: u64) -> Result<Dqn, envs::EnvError> {
-    let env = spec.build_delayed()?;
-    let actions = match env.action_space() {
-        envs::Space::Discrete(n) => *n,
-        envs::Space::Box { .. } => {
-            return Err(envs::EnvError::InvalidConfig {
-                env: env.name().into(),
-                message: "DQN needs a discrete action space".into(),
-            });
-        }
+    let (obs_dim, space, name) = crate::trainer::agent_dims(spec)?;
+    let envs::Space::Discrete(actions) = space else {
+        return Err(envs::EnvError::InvalidConfig {
+            env: name,
+            message: "DQN needs a discrete action space".into(),
+        });
     };
     let mut rng = <rand::rngs::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(seed);
-    Ok(Dqn::new(env.augmented_dim(), actions, cfg, &mut rng))
+    Ok(Dqn::new(obs_dim, actions, cfg, &mut rng))
 }

@@ -310,16 +310,13 @@ impl OffPolicyAgent for Sac {
 
 /// A SAC agent for `spec`'s box action space and augmented observation.
 pub fn sac_for(spec: &EnvSpec, cfg: SacConfig, seed: u64) -> Result<Sac, EnvError> {
-    let env = spec.build_delayed()?;
-    let (low, high) = match env.action_space() {
-        Space::Box { low, high } => (low.clone(), high.clone()),
-        Space::Discrete(_) => {
-            return Err(EnvError::InvalidConfig {
-                env: env.name().into(),
-                message: "SAC needs a continuous (box) action space".into(),
-            });
-        }
+    let (obs_dim, space, name) = crate::trainer::agent_dims(spec)?;
+    let Space::Box { low, high } = space else {
+        return Err(EnvError::InvalidConfig {
+            env: name,
+            message: "SAC needs a continuous (box) action space".into(),
+        });
     };
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    Ok(Sac::new(env.augmented_dim(), &low, &high, cfg, &mut rng))
+    Ok(Sac::new(obs_dim, &low, &high, cfg, &mut rng))
 }

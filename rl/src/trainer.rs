@@ -43,6 +43,17 @@ pub trait OffPolicyAgent {
     /// Scales every learning rate to `fraction` of its configured value.
     fn set_lr_fraction(&mut self, _fraction: f64) {}
 }
+/// What a learner for `spec` is built for: the augmented observation size, the action
+/// space, and the env's name (for messages).
+pub fn agent_dims(spec: &EnvSpec) -> Result<(usize, Space, String), EnvError> {
+    let env = spec.build_delayed()?;
+    Ok((
+        env.augmented_dim(),
+        env.action_space().clone(),
+        env.name().to_string(),
+    ))
+}
+
 #[derive(Clone, Debug)]
 pub struct PerConfig {
     pub alpha: f64,
