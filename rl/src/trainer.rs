@@ -123,6 +123,17 @@ fn stats(step: u64, returns: &mut [f64]) -> Evaluation {
     }
 }
 
+/// The evaluation env's seed stream for training seed `seed`: a SplitMix64 hash, so the
+/// evaluation episodes (seeds `eval_seed(s) + i`) of different training seeds do not overlap.
+/// (Offsetting the training seed instead made seeds 1–5 share most of their evaluation
+/// starts, which correlated their evaluations.)
+pub fn eval_seed(seed: u64) -> u64 {
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Deterministic returns of `agent` over `episodes` episodes of `spec`, seeds `seed + i`.
 pub fn evaluate<A: OffPolicyAgent>(
     agent: &mut A,
@@ -224,7 +235,7 @@ pub fn train<A: OffPolicyAgent>(
                 agent,
                 spec,
                 cfg.eval_episodes,
-                cfg.seed.wrapping_add(1_000_003),
+                eval_seed(cfg.seed),
                 step,
             )?);
         }

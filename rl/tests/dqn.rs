@@ -131,8 +131,8 @@ fn repeated_updates_fit_a_fixed_batch_and_the_dueling_head_works() {
 
 /// CartPole with the verified settings of algorithms.md §21, seed 1. Measured on seeds 1–5
 /// (`cargo run --release -p rl --example dqn_seeds`): every run reaches a greedy evaluation
-/// of 500 within 150k steps, but the *final* evaluation is ≥ 450 on only some seeds (the policy
-/// oscillates late in training; LR decay lifts it to 4 of 5), so this test asserts the best
+/// of 500 within 150k steps, but the *final* evaluation is ≥ 450 on only 2 of 5 (the policy
+/// oscillates late in training; LR decay lifted it to 4 of 5), so this test asserts the best
 /// evaluation against Gymnasium's solved threshold, 475. A uniformly random policy scores ~22.
 #[test]
 fn dqn_solves_cartpole_within_150k_steps() {

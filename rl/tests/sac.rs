@@ -122,9 +122,9 @@ fn temperature_falls_while_the_policy_is_more_random_than_the_target() {
 }
 
 /// Pendulum with the verified settings of algorithms.md §21 (hidden 128-128, learning starts
-/// 5k), seed 1. Measured on seeds 1–5 (`cargo run --release -p rl --example sac_seeds`): final
-/// evaluations −189, −188, −188, −199, −201, from ≈ −1,230 for a random policy. The issue's
-/// −200 therefore holds on 4 of 5 seeds, so this test asserts −210, which holds on all five.
+/// 5k), seed 1, against the threshold: final evaluation (10 deterministic episodes) ≥
+/// −200 after 20k steps. Measured on seeds 1–5 (`cargo run --release -p rl --example
+/// sac_seeds`): −186, −143, −100, −136, −157, from ≈ −1,230 for a random policy.
 #[test]
 fn sac_learns_pendulum_in_20k_steps() {
     let spec = EnvSpec::parse("pendulum").unwrap();
