@@ -38,7 +38,7 @@ fn list_documents_every_env_and_its_options() {
 
 #[test]
 fn rollout_prints_return_statistics() {
-    let (code, out, err) = delayrl(&[
+    let args = [
         "rollout",
         "--env",
         "pendulum:delay=2",
@@ -49,7 +49,8 @@ fn rollout_prints_return_statistics() {
         "--seed",
         "3",
         "--json",
-    ]);
+    ];
+    let (code, out, err) = delayrl(&args);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v["episodes"], 20);
@@ -61,22 +62,7 @@ fn rollout_prints_return_statistics() {
     );
     assert!(v["return_min"].as_f64().unwrap() <= mean && mean <= v["return_max"].as_f64().unwrap());
     // same seed, same numbers
-    assert_eq!(
-        delayrl(&[
-            "rollout",
-            "--env",
-            "pendulum:delay=2",
-            "--policy",
-            "random",
-            "--episodes",
-            "20",
-            "--seed",
-            "3",
-            "--json"
-        ])
-        .1,
-        out
-    );
+    assert_eq!(delayrl(&args).1, out);
     let (code, out, _) = delayrl(&[
         "rollout",
         "--env",
