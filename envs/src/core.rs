@@ -63,7 +63,7 @@ impl Space {
 /// An action. Continuous actions carry their element type because the reference envs compute
 /// differently with f32 and f64 actions (Pendulum, classic-control.md §B5); agents usually
 /// produce f32.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Action {
     Discrete(usize),
     F32(Vec<f32>),

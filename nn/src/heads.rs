@@ -91,6 +91,7 @@ pub fn sample_categorical<T: Float>(logits: &[T], n: usize, rng: &mut impl Rng) 
 
 /// The two log-std parameterisations of algorithms.md §0.4.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LogStd {
     /// A (CleanRL family: AD-RL, VDPO, DFBT): log σ = lo + ½(hi − lo)(tanh(u) + 1), lo = −5, hi = 2.
     Squash { lo: f64, hi: f64 },

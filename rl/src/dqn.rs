@@ -14,26 +14,59 @@ use nn::{Activation, Linear, Mlp, MlpConfig, Module, hard_update, impl_module, s
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
+use nn::serialize::{load_json, load_module, save_json, save_module};
+
+use crate::RlError;
 use crate::buffers::Batch;
 use crate::schedule::Linear as LinearSchedule;
-use crate::trainer::OffPolicyAgent;
+use crate::trainer::{Clock, OffPolicyAgent};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum TdLoss {
     Huber,
     Mse,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TargetUpdate {
     /// Copy the online network every this many environment steps.
     Hard { period: u64 },
+    /// Copy it after every this many completed episodes (the Industrial Benchmark thesis).
+    HardEpisodes { period: u64 },
     /// θ̄ ← τθ + (1 − τ)θ̄ after every update.
     Polyak { tau: f64 },
 }
 
+/// ε of ε-greedy exploration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Epsilon {
+    /// From `start` to `end` linearly over the first `steps` env steps.
+    Linear { start: f64, end: f64, steps: u64 },
+    /// ε = max(end, start · decay^k) after k completed episodes (the IB thesis).
+    PerEpisode { start: f64, end: f64, decay: f64 },
+}
+
+impl Epsilon {
+    pub fn at(&self, clock: Clock) -> f64 {
+        match *self {
+            Epsilon::Linear { start, end, steps } => {
+                LinearSchedule { start, end, steps }.at(clock.step)
+            }
+            Epsilon::PerEpisode { start, end, decay } => {
+                (start * decay.powf(clock.episode as f64)).max(end)
+            }
+        }
+    }
+}
+
 /// Defaults: the settings verified on CartPole in algorithms.md §21.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct DqnConfig {
     /// Hidden layer sizes of the Q-network.
     pub hidden: Vec<usize>,
@@ -46,10 +79,9 @@ pub struct DqnConfig {
     pub double: bool,
     /// Dueling head: Q = V + A − mean(A).
     pub dueling: bool,
-    /// Global gradient-norm clip (None: off).
-    pub max_grad_norm: Option<f64>,
-    /// ε of ε-greedy over env steps.
-    pub epsilon: LinearSchedule,
+    /// Global gradient-norm clip (0: off).
+    pub max_grad_norm: f64,
+    pub epsilon: Epsilon,
 }
 
 impl Default for DqnConfig {
@@ -63,13 +95,61 @@ impl Default for DqnConfig {
             target: TargetUpdate::Hard { period: 500 },
             double: false,
             dueling: false,
-            max_grad_norm: Some(10.0),
-            epsilon: LinearSchedule {
+            max_grad_norm: 10.0,
+            epsilon: Epsilon::Linear {
                 start: 1.0,
                 end: 0.05,
                 steps: 10_000,
             },
         }
+    }
+}
+
+impl DqnConfig {
+    /// Every value in range, or the first one that is not, by its config key.
+    pub fn validate(&self) -> Result<(), RlError> {
+        let bad = |key: &str, why: &str| Err(RlError::config(format!("agent.{key}: {why}")));
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad("hidden", "needs at least one layer, every size >= 1");
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("lr", "must be a positive number");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be >= 1");
+        }
+        if self.max_grad_norm.is_nan() || self.max_grad_norm < 0.0 {
+            return bad("max_grad_norm", "must be >= 0 (0: no clipping)");
+        }
+        match self.target {
+            TargetUpdate::Hard { period } | TargetUpdate::HardEpisodes { period }
+                if period == 0 =>
+            {
+                return bad("target.period", "must be >= 1");
+            }
+            TargetUpdate::Polyak { tau } if !(tau > 0.0 && tau <= 1.0) => {
+                return bad("target.tau", "must be in (0, 1]");
+            }
+            _ => {}
+        }
+        let (start, end) = match self.epsilon {
+            Epsilon::Linear { start, end, .. } => (start, end),
+            Epsilon::PerEpisode {
+                start, end, decay, ..
+            } => {
+                if !(decay > 0.0 && decay <= 1.0) {
+                    return bad("epsilon.decay", "must be in (0, 1]");
+                }
+                (start, end)
+            }
+        };
+        if !(0.0..=1.0).contains(&start) || !(0.0..=1.0).contains(&end) {
+            return bad("epsilon", "start and end must be in [0, 1]");
+        }
+        Ok(())
     }
 }
 
@@ -140,6 +220,8 @@ pub struct Dqn {
     pub q_target: QNetwork,
     pub opt: Adam,
     pub actions: usize,
+    /// (loss, mean Q) of the latest update, for the logs.
+    last: (f32, f32),
 }
 
 impl Dqn {
@@ -153,6 +235,7 @@ impl Dqn {
             q_target,
             opt,
             actions,
+            last: (0.0, 0.0),
         }
     }
 
@@ -226,8 +309,8 @@ impl Dqn {
             (g.backward(loss), stats)
         };
         let mut grads = grads;
-        if let Some(max) = self.cfg.max_grad_norm {
-            grads.clip_global_norm(max as f32);
+        if self.cfg.max_grad_norm > 0.0 {
+            grads.clip_global_norm(self.cfg.max_grad_norm as f32);
         }
         self.opt.step(&mut self.q, &grads);
         if let TargetUpdate::Polyak { tau } = self.cfg.target {
@@ -237,11 +320,15 @@ impl Dqn {
     }
 
     /// Hard target copy when a period boundary is reached (call once per env step).
-    pub fn on_env_step(&mut self, step: u64) {
-        if let TargetUpdate::Hard { period } = self.cfg.target
-            && period > 0
-            && step.is_multiple_of(period)
-        {
+    pub fn after_step(&mut self, clock: Clock, episode_ended: bool) {
+        let copy = match self.cfg.target {
+            TargetUpdate::Hard { period } => period > 0 && clock.step.is_multiple_of(period),
+            TargetUpdate::HardEpisodes { period } => {
+                episode_ended && period > 0 && clock.episode.is_multiple_of(period)
+            }
+            TargetUpdate::Polyak { .. } => false,
+        };
+        if copy {
             hard_update(&mut self.q_target, &self.q);
         }
     }
@@ -256,12 +343,12 @@ impl OffPolicyAgent for Dqn {
     fn act(
         &mut self,
         obs: &[f32],
-        step: u64,
+        clock: Clock,
         explore: bool,
         rng: &mut rand::rngs::Xoshiro256PlusPlus,
     ) -> envs::Action {
         let eps = if explore {
-            self.cfg.epsilon.at(step)
+            self.cfg.epsilon.at(clock)
         } else {
             0.0
         };
@@ -286,16 +373,38 @@ impl OffPolicyAgent for Dqn {
         &mut self,
         batch: &Batch,
         weights: Option<&Tensor>,
-        _step: u64,
+        _clock: Clock,
         _rng: &mut rand::rngs::Xoshiro256PlusPlus,
     ) -> Vec<f64> {
-        Dqn::update(self, batch, weights).td_errors
+        let stats = Dqn::update(self, batch, weights);
+        self.last = (stats.loss, stats.mean_q);
+        stats.td_errors
     }
-    fn on_env_step(&mut self, step: u64) {
-        Dqn::on_env_step(self, step)
+    fn after_step(&mut self, clock: Clock, episode_ended: bool) {
+        Dqn::after_step(self, clock, episode_ended)
     }
     fn set_lr_fraction(&mut self, fraction: f64) {
         self.opt.set_lr(self.cfg.lr * fraction);
+    }
+    fn metrics(&self, clock: Clock) -> Vec<(&'static str, f64)> {
+        vec![
+            ("loss", self.last.0 as f64),
+            ("mean_q", self.last.1 as f64),
+            ("epsilon", self.cfg.epsilon.at(clock)),
+        ]
+    }
+    fn save(&self, dir: &Path) -> Result<(), RlError> {
+        save_module(&self.q, &dir.join("q.json"))?;
+        save_module(&self.q_target, &dir.join("q_target.json"))?;
+        save_json(&self.opt, &dir.join("q_opt.json"))?;
+        Ok(())
+    }
+    fn load(&mut self, dir: &Path) -> Result<(), RlError> {
+        load_module(&mut self.q, &dir.join("q.json"))?;
+        load_module(&mut self.q_target, &dir.join("q_target.json"))?;
+        self.opt = load_json(&dir.join("q_opt.json"))?;
+        self.opt.check_compatible(&self.q)?;
+        Ok(())
     }
 }
 

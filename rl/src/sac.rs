@@ -17,11 +17,17 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
+use nn::serialize::{load_json, load_module, save_json, save_module};
+
+use crate::RlError;
 use crate::buffers::Batch;
-use crate::trainer::OffPolicyAgent;
+use crate::trainer::{Clock, OffPolicyAgent};
 
 /// Defaults: the delayed-RL family's (CleanRL) values, algorithms.md §4.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
     pub hidden: Vec<usize>,
     pub actor_lr: f64,
@@ -53,6 +59,41 @@ impl Default for SacConfig {
             initial_alpha: 1.0,
             log_std: LogStd::CLEANRL,
         }
+    }
+}
+
+impl SacConfig {
+    /// Every value in range, or the first one that is not, by its config key.
+    pub fn validate(&self) -> Result<(), RlError> {
+        let bad = |key: &str, why: &str| Err(RlError::config(format!("agent.{key}: {why}")));
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad("hidden", "needs at least one layer, every size >= 1");
+        }
+        for (key, lr) in [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("alpha_lr", self.alpha_lr),
+        ] {
+            if !(lr > 0.0 && lr.is_finite()) {
+                return bad(key, "must be a positive number");
+            }
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", "must be in (0, 1]");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be >= 1");
+        }
+        if self.policy_frequency == 0 {
+            return bad("policy_frequency", "must be >= 1");
+        }
+        if !(self.initial_alpha > 0.0 && self.initial_alpha.is_finite()) {
+            return bad("initial_alpha", "must be a positive number");
+        }
+        Ok(())
     }
 }
 
@@ -94,6 +135,17 @@ pub struct Sac {
     alpha_opt: Adam,
     target_entropy: f32,
     act_dim: usize,
+    /// Losses of the latest update, for the logs.
+    last: SacStats,
+}
+
+/// What the latest update did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SacStats {
+    pub critic_loss: f32,
+    /// None when the update did not step the actor (policy frequency).
+    pub actor_loss: Option<f32>,
+    pub mean_q: f32,
 }
 
 impl Sac {
@@ -138,6 +190,7 @@ impl Sac {
             critic_targets,
             log_alpha,
             act_dim,
+            last: SacStats::default(),
         }
     }
 
@@ -191,6 +244,7 @@ impl Sac {
             let yv = g.constant(y);
             let (d1, d2) = (g.sub(q1, yv), g.sub(q2, yv));
             let td: Vec<f64> = g.data(d1).iter().map(|v| v.abs() as f64).collect();
+            self.last.mean_q = g.data(q1).iter().sum::<f32>() / b as f32;
             let (s1, s2) = (g.square(d1), g.square(d2));
             let (s1, s2) = match weights {
                 Some(w) => {
@@ -201,6 +255,7 @@ impl Sac {
             };
             let (l1, l2) = (g.mean(s1), g.mean(s2));
             let loss = g.add(l1, l2);
+            self.last.critic_loss = g.item(loss);
             (g.backward(loss), td)
         };
         self.critic_opt.step(&mut self.critics, &grads);
@@ -212,7 +267,7 @@ impl Sac {
     fn update_actor_and_alpha(&mut self, batch: &Batch, rng: &mut Xoshiro256PlusPlus) {
         let b = batch.indices.len();
         let alpha = self.alpha();
-        let grads = {
+        let (grads, actor_loss) = {
             let mut g = Graph::new();
             let obs = g.constant_ref(&batch.obs);
             let (a, logp) = self.sample(&mut g, obs, standard_normal([b, self.act_dim], rng));
@@ -221,8 +276,10 @@ impl Sac {
             let ent = g.mul_scalar(logp, alpha);
             let diff = g.sub(ent, q);
             let loss = g.mean(diff);
-            g.backward(loss)
+            let value = g.item(loss);
+            (g.backward(loss), value)
         };
+        self.last.actor_loss = Some(actor_loss);
         self.actor_opt.step(&mut self.actor, &grads);
         if self.cfg.autotune {
             // a fresh sample without a tape: log π enters L_α as a constant
@@ -267,7 +324,7 @@ impl OffPolicyAgent for Sac {
     fn act(
         &mut self,
         obs: &[f32],
-        _step: u64,
+        _clock: Clock,
         explore: bool,
         rng: &mut Xoshiro256PlusPlus,
     ) -> Action {
@@ -289,12 +346,13 @@ impl OffPolicyAgent for Sac {
         &mut self,
         batch: &Batch,
         weights: Option<&Tensor>,
-        step: u64,
+        clock: Clock,
         rng: &mut Xoshiro256PlusPlus,
     ) -> Vec<f64> {
+        self.last.actor_loss = None;
         let td = self.update_critics(batch, weights, rng);
         // "policy frequency": every k steps, k actor (and α) updates (delayed-RL family's code)
-        if step.is_multiple_of(self.cfg.policy_frequency) {
+        if clock.step.is_multiple_of(self.cfg.policy_frequency) {
             for _ in 0..self.cfg.policy_frequency {
                 self.update_actor_and_alpha(batch, rng);
             }
@@ -305,6 +363,40 @@ impl OffPolicyAgent for Sac {
         self.actor_opt.set_lr(self.cfg.actor_lr * f);
         self.critic_opt.set_lr(self.cfg.critic_lr * f);
         self.alpha_opt.set_lr(self.cfg.alpha_lr * f);
+    }
+    fn metrics(&self, _clock: Clock) -> Vec<(&'static str, f64)> {
+        let mut m = vec![
+            ("critic_loss", self.last.critic_loss as f64),
+            ("mean_q", self.last.mean_q as f64),
+            ("alpha", self.alpha() as f64),
+        ];
+        if let Some(l) = self.last.actor_loss {
+            m.push(("actor_loss", l as f64));
+        }
+        m
+    }
+    fn save(&self, dir: &Path) -> Result<(), RlError> {
+        save_module(&self.actor, &dir.join("actor.json"))?;
+        save_module(&self.critics, &dir.join("critics.json"))?;
+        save_module(&self.critic_targets, &dir.join("critic_targets.json"))?;
+        save_module(&self.log_alpha, &dir.join("log_alpha.json"))?;
+        save_json(&self.actor_opt, &dir.join("actor_opt.json"))?;
+        save_json(&self.critic_opt, &dir.join("critic_opt.json"))?;
+        save_json(&self.alpha_opt, &dir.join("alpha_opt.json"))?;
+        Ok(())
+    }
+    fn load(&mut self, dir: &Path) -> Result<(), RlError> {
+        load_module(&mut self.actor, &dir.join("actor.json"))?;
+        load_module(&mut self.critics, &dir.join("critics.json"))?;
+        load_module(&mut self.critic_targets, &dir.join("critic_targets.json"))?;
+        load_module(&mut self.log_alpha, &dir.join("log_alpha.json"))?;
+        self.actor_opt = load_json(&dir.join("actor_opt.json"))?;
+        self.actor_opt.check_compatible(&self.actor)?;
+        self.critic_opt = load_json(&dir.join("critic_opt.json"))?;
+        self.critic_opt.check_compatible(&self.critics)?;
+        self.alpha_opt = load_json(&dir.join("alpha_opt.json"))?;
+        self.alpha_opt.check_compatible(&self.log_alpha)?;
+        Ok(())
     }
 }
 

@@ -142,7 +142,7 @@ fn check_env_passes_on_reference_data_and_fails_on_a_mismatch() {
 }
 
 #[test]
-fn the_default_job_runs_the_demo() {
+fn the_demo_subcommand_trains_the_mlp() {
     let (code, out, _) = delayrl(&["demo", "--steps", "200"]);
     assert_eq!(code, 0);
     assert!(out.contains("mse") && out.contains("done in"), "{out}");

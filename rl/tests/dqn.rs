@@ -27,7 +27,7 @@ fn double_dqn_lets_the_online_net_choose_and_the_target_net_score() {
             DqnConfig {
                 double,
                 loss: TdLoss::Mse,
-                max_grad_norm: None,
+                max_grad_norm: 0.0,
                 ..Default::default()
             },
             &mut rng,

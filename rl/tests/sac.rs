@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rl::buffers::{ReplayBuffer, Transition};
 use rl::sac::{Sac, SacConfig, sac_for};
-use rl::trainer::{OffPolicyAgent, OffPolicyConfig, train};
+use rl::trainer::{Clock, OffPolicyAgent, OffPolicyConfig, train};
 
 fn params(m: &impl Module) -> Vec<f32> {
     let mut v = Vec::new();
@@ -51,7 +51,7 @@ fn actions_stay_in_bounds_and_the_deterministic_action_is_tanh_of_the_mean() {
     let det1 = sac.action(&[0.5, -0.5, 3.0], false, &mut rng);
     let det2 = sac.action(&[0.5, -0.5, 3.0], false, &mut rng);
     assert_eq!(det1, det2, "evaluation actions are deterministic");
-    let _ = OffPolicyAgent::act(&mut sac, &[0.0; 3], 0, false, &mut rng);
+    let _ = OffPolicyAgent::act(&mut sac, &[0.0; 3], Clock::default(), false, &mut rng);
 }
 
 #[test]
@@ -76,7 +76,15 @@ fn policy_frequency_and_frozen_critics() {
         params(&sac.critics),
         params(&sac.critic_targets),
     );
-    sac.update(&b, None, 1, &mut Xoshiro256PlusPlus::seed_from_u64(7));
+    sac.update(
+        &b,
+        None,
+        Clock {
+            step: 1,
+            episode: 0,
+        },
+        &mut Xoshiro256PlusPlus::seed_from_u64(7),
+    );
     assert_eq!(params(&sac.actor), actor0);
     assert_ne!(params(&sac.critics), critics0);
     assert_ne!(
@@ -88,8 +96,24 @@ fn policy_frequency_and_frozen_critics() {
     // on identical random streams must end with bit-identical critics (the critics are frozen
     // in the actor loss), while the actor and α move
     let (mut a, mut c) = (make(), make());
-    a.update(&b, None, 2, &mut Xoshiro256PlusPlus::seed_from_u64(9));
-    c.update(&b, None, 1, &mut Xoshiro256PlusPlus::seed_from_u64(9));
+    a.update(
+        &b,
+        None,
+        Clock {
+            step: 2,
+            episode: 0,
+        },
+        &mut Xoshiro256PlusPlus::seed_from_u64(9),
+    );
+    c.update(
+        &b,
+        None,
+        Clock {
+            step: 1,
+            episode: 0,
+        },
+        &mut Xoshiro256PlusPlus::seed_from_u64(9),
+    );
     assert!(
         params(&a.critics) == params(&c.critics),
         "the actor/α update changed the critics"
@@ -115,7 +139,7 @@ fn temperature_falls_while_the_policy_is_more_random_than_the_target() {
     let b = batch(64);
     let a0 = sac.alpha();
     for step in 1..=40 {
-        sac.update(&b, None, step, &mut rng);
+        sac.update(&b, None, Clock { step, episode: 0 }, &mut rng);
     }
     // … so L_α = −α(log π + H̄) pushes log α down
     assert!(sac.alpha() < a0, "alpha {a0} -> {}", sac.alpha());

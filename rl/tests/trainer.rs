@@ -19,3 +19,116 @@ fn evaluation_episodes_of_different_training_seeds_do_not_overlap() {
     }
     assert_eq!(eval_seed(7), eval_seed(7), "deterministic");
 }
+
+/// An interrupted run (stopped at 2k of 4k steps, checkpointed, rebuilt from scratch and
+/// restored) equals the uninterrupted one bit for bit, with every stateful option on:
+/// prioritised replay (β annealed over the run), a decaying learning rate, 3-step returns,
+/// per-episode ε and target copies, Double DQN, and a delayed env stopped mid-episode.
+#[test]
+fn interrupted_run_resumes_bit_exactly_with_per_nstep_and_schedules() {
+    use rl::dqn::{DqnConfig, Epsilon, TargetUpdate, dqn_for};
+    use rl::trainer::{OffPolicyConfig, PerConfig, Trainer};
+
+    let spec = envs::EnvSpec::parse("acrobot:delay=2").unwrap();
+    let cfg = OffPolicyConfig {
+        total_steps: 4_000,
+        learning_starts: 500,
+        train_freq: 2,
+        updates_per_step: 2,
+        buffer_size: 3_000,
+        n_step: 3,
+        per: Some(PerConfig::default()),
+        eval_every: 1_000,
+        eval_episodes: 2,
+        seed: 9,
+        lr_final_fraction: 0.1,
+    };
+    let dqn = DqnConfig {
+        hidden: vec![32],
+        batch_size: 32,
+        double: true,
+        epsilon: Epsilon::PerEpisode {
+            start: 1.0,
+            end: 0.05,
+            decay: 0.5,
+        },
+        target: TargetUpdate::HardEpisodes { period: 2 },
+        ..Default::default()
+    };
+    let agent = || dqn_for(&spec, dqn.clone(), cfg.seed).unwrap();
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer_resume");
+    let _ = std::fs::remove_dir_all(&dir);
+    let (whole_dir, ck_dir, parts_dir) = (dir.join("whole"), dir.join("ck"), dir.join("parts"));
+    for d in [&whole_dir, &ck_dir, &parts_dir] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+
+    let mut whole = Trainer::new(&spec, agent(), &cfg).unwrap();
+    whole.run_until(4_000, &mut |_, _| Ok(())).unwrap();
+    whole.save_checkpoint(&whole_dir).unwrap();
+
+    let mut first = Trainer::new(&spec, agent(), &cfg).unwrap();
+    first.run_until(2_000, &mut |_, _| Ok(())).unwrap();
+    // Acrobot episodes are long: the checkpoint falls mid-episode
+    assert!(first.clock().episode < 4, "{:?}", first.clock());
+    first.save_checkpoint(&ck_dir).unwrap();
+    drop(first);
+    let mut resumed = Trainer::new(&spec, agent(), &cfg).unwrap();
+    resumed.restore(&ck_dir).unwrap();
+    assert_eq!(resumed.clock().step, 2_000);
+    resumed.run_until(4_000, &mut |_, _| Ok(())).unwrap();
+    resumed.save_checkpoint(&parts_dir).unwrap();
+
+    assert_eq!(whole.evaluations(), resumed.evaluations());
+    assert_eq!(whole.clock(), resumed.clock());
+    for f in [
+        "agent/q.json",
+        "agent/q_target.json",
+        "agent/q_opt.json",
+        "replay.bin",
+        "trainer.json",
+    ] {
+        assert!(
+            std::fs::read(whole_dir.join(f)).unwrap() == std::fs::read(parts_dir.join(f)).unwrap(),
+            "{f} differs after resume"
+        );
+    }
+}
+
+/// A checkpoint of another env is refused with a message, not loaded.
+#[test]
+fn restoring_a_checkpoint_of_another_env_is_refused() {
+    use rl::dqn::{DqnConfig, dqn_for};
+    use rl::trainer::{OffPolicyConfig, Trainer};
+    let cfg = OffPolicyConfig {
+        total_steps: 300,
+        learning_starts: 100,
+        eval_every: 300,
+        eval_episodes: 1,
+        ..Default::default()
+    };
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trainer_other_env");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cartpole = envs::EnvSpec::parse("cartpole").unwrap();
+    let mut t = Trainer::new(
+        &cartpole,
+        dqn_for(&cartpole, DqnConfig::default(), 1).unwrap(),
+        &cfg,
+    )
+    .unwrap();
+    t.run_until(300, &mut |_, _| Ok(())).unwrap();
+    t.save_checkpoint(&dir).unwrap();
+    let acrobot = envs::EnvSpec::parse("acrobot").unwrap();
+    let mut other = Trainer::new(
+        &acrobot,
+        dqn_for(&acrobot, DqnConfig::default(), 1).unwrap(),
+        &cfg,
+    )
+    .unwrap();
+    let err = other.restore(&dir).expect_err("must refuse").to_string();
+    assert!(
+        err.contains("observation size 4") && err.contains("6"),
+        "{err}"
+    );
+}

@@ -1,11 +1,14 @@
-//! The `delayrl` command line. With no arguments it runs the built-in demo.
+//! The `delayrl` command line. With no arguments it runs the default job: SAC learning
+//! Pendulum-v1 in 20k steps (about a minute), with its learning curve.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use envs::EnvSpec;
+use rl::RlError;
 use rl::rollout::{FixedPolicy, run_fixed_policy};
+use rl::run::{OutMode, Progress, RunConfig};
 
 #[derive(Parser)]
 #[command(
@@ -20,14 +23,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train a small MLP on sin(x) with the autograd engine and print the loss (the default).
+    /// Train an agent; writes config.toml, metrics.jsonl, curve.csv, curve.svg, checkpoint/
+    /// and summary.json into --out.
+    Train(TrainArgs),
+    /// Train a small MLP on sin(x) with the autograd engine and print the loss.
     Demo {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
         steps: u64,
     },
-    /// List the environments and their options.
+    /// List the algorithms, the environments and their options.
     List,
     /// Run a fixed policy and print per-episode return statistics.
     Rollout {
@@ -57,6 +63,40 @@ enum Command {
     },
 }
 
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Algorithm (see `delayrl list`).
+    #[arg(long)]
+    algo: Option<String>,
+    /// Environment spec, `name:key=value,…` (see `delayrl list`).
+    #[arg(long)]
+    env: Option<String>,
+    /// Observation delay in steps (sets the env's `delay` option).
+    #[arg(long)]
+    delay: Option<usize>,
+    /// Total environment steps.
+    #[arg(long)]
+    steps: Option<u64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// TOML file with `algo`, `env`, `[trainer]` and `[agent]` settings (over the presets;
+    /// flags win over the file). A run's own config.toml is such a file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run saved in --out (its config.toml; --steps may extend it).
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
+    /// Replace the contents of a non-empty --out.
+    #[arg(long)]
+    force: bool,
+    /// No progress bar or per-evaluation lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum PolicyArg {
     Zero,
@@ -68,17 +108,151 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(2)
 }
 
+/// The run config `train` asks for; nothing is written here.
+fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
+    if a.resume {
+        if a.algo.is_some()
+            || a.env.is_some()
+            || a.delay.is_some()
+            || a.seed.is_some()
+            || a.config.is_some()
+        {
+            return Err(RlError::config(
+                "--resume continues with the run's own config.toml; only --steps (to extend it) may be given",
+            ));
+        }
+        let mut cfg = rl::run::saved_config(&a.out)?;
+        if let Some(steps) = a.steps {
+            cfg.trainer.total_steps = steps;
+        }
+        return Ok((cfg, OutMode::Resume));
+    }
+    let mut cfg = match &a.config {
+        Some(path) => RunConfig::from_file(path, a.algo.as_deref(), a.env.as_deref())?,
+        None => {
+            let (Some(algo), Some(env)) = (&a.algo, &a.env) else {
+                return Err(RlError::config(
+                    "train needs --algo and --env (or a --config file naming them)",
+                ));
+            };
+            RunConfig::preset(algo, env)?
+        }
+    };
+    if let Some(d) = a.delay {
+        cfg.set_delay(d);
+    }
+    if let Some(s) = a.steps {
+        cfg.trainer.total_steps = s;
+    }
+    if let Some(s) = a.seed {
+        cfg.trainer.seed = s;
+    }
+    Ok((
+        cfg,
+        if a.force {
+            OutMode::Force
+        } else {
+            OutMode::Fresh
+        },
+    ))
+}
+
+fn train(a: &TrainArgs) -> ExitCode {
+    let (cfg, mode) = match resolve_train(a) {
+        Ok(x) => x,
+        Err(e) => return fail(e),
+    };
+    let progress = if a.quiet {
+        Progress::Quiet
+    } else {
+        Progress::Bar
+    };
+    match rl::run::execute(&cfg, &a.out, mode, progress) {
+        Ok(s) => {
+            print_summary(&s, &a.out);
+            ExitCode::SUCCESS
+        }
+        // bad input (flags, config, env, a checkpoint that cannot be used): exit 2
+        Err(
+            e @ (RlError::Config(_)
+            | RlError::Env(_)
+            | RlError::Checkpoint { .. }
+            | RlError::Nn(
+                nn::NnError::Corrupt { .. }
+                | nn::NnError::Format { .. }
+                | nn::NnError::Mismatch { .. },
+            )),
+        ) => fail(e),
+        Err(e) => {
+            eprintln!("delayrl: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn print_summary(s: &rl::run::Summary, out: &std::path::Path) {
+    println!(
+        "{} on {} (seed {}): final evaluation {:.1} ± {:.1} (median {:.1}), best {:.1} at step {}; {} steps in {:.1} s ({:.0} steps/s)",
+        s.algo,
+        s.env,
+        s.seed,
+        s.final_eval_mean,
+        s.final_eval_std,
+        s.final_eval_median,
+        s.best_eval_mean,
+        s.best_eval_step,
+        s.steps,
+        s.wall_seconds,
+        s.steps_per_second
+    );
+    if let Ok(text) = std::fs::read_to_string(out.join("curve.csv")) {
+        print!("{}", rl::run::text_curve(&text));
+    }
+    println!(
+        "learning curve: {}   logs: {}   summary: {}",
+        out.join("curve.svg").display(),
+        out.join("metrics.jsonl").display(),
+        out.join("summary.json").display()
+    );
+}
+
+/// The default job: SAC on Pendulum-v1, the preset's 20k steps, into `delayrl-runs/default`
+/// (replaced on every run: it is the default job's own folder).
+fn default_job() -> ExitCode {
+    let out = PathBuf::from("delayrl-runs/default");
+    println!(
+        "delayrl: no command given, running the default job — SAC learns Pendulum-v1 (swing up and balance) in 20,000 steps.\n\
+         A random policy scores about -1,200 per episode; a good one about -150. See `delayrl --help` for more."
+    );
+    let cfg = match RunConfig::preset("sac", "pendulum") {
+        Ok(c) => c,
+        Err(e) => return fail(e),
+    };
+    match rl::run::execute(&cfg, &out, OutMode::Force, Progress::Bar) {
+        Ok(s) => {
+            print_summary(&s, &out);
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command.unwrap_or(Command::Demo {
-        seed: 0,
-        steps: 2000,
-    }) {
+    let Some(command) = cli.command else {
+        return default_job();
+    };
+    match command {
+        Command::Train(args) => train(&args),
         Command::Demo { seed, steps } => {
             rl::demo::sin_regression(seed, steps as usize, |l| println!("{l}"));
             ExitCode::SUCCESS
         }
         Command::List => {
+            println!("algorithms (delayrl train --algo NAME):");
+            for a in rl::run::ALGORITHMS {
+                println!("  {:<13} {}", a.name, a.summary);
+            }
             println!(
                 "environments (options as name:key=value,…; every env also takes the delay options):"
             );

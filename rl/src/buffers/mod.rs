@@ -61,4 +61,38 @@ impl Replay {
             p.update(indices, td_errors);
         }
     }
+    /// Saves the whole replay (contents, priorities) to an archive file.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), crate::RlError> {
+        let mut ar = crate::checkpoint::Archive::new(serde_json::json!({}));
+        match self {
+            Replay::Uniform(b) => b.save_to(&mut ar),
+            Replay::Prioritized(p) => p.save_to(&mut ar),
+        }
+        ar.save(path)
+    }
+    /// Replaces the contents with those saved at `path`, which must be a replay of the same
+    /// kind, capacity and dimensions as `self`.
+    pub fn restore(&mut self, path: &std::path::Path) -> Result<(), crate::RlError> {
+        let mut ar = crate::checkpoint::Archive::load(path)?;
+        *self = match self {
+            Replay::Uniform(b) => Replay::Uniform(ReplayBuffer::load_from(
+                &mut ar,
+                b.capacity(),
+                b.obs_dim(),
+                b.act_dim(),
+            )?),
+            Replay::Prioritized(p) => {
+                let b = &p.buffer;
+                Replay::Prioritized(PrioritizedReplay::load_from(
+                    &mut ar,
+                    b.capacity(),
+                    b.obs_dim(),
+                    b.act_dim(),
+                    p.alpha,
+                    p.kind,
+                )?)
+            }
+        };
+        Ok(())
+    }
 }

@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use super::replay::Transition;
 
 /// Turns a stream of 1-step transitions into n-step ones.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct NStep {
     n: usize,
     gamma: f64,

@@ -10,11 +10,16 @@
 //! before a sample whenever priorities have changed since the last one.
 
 use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::Archive;
+use crate::error::RlError;
 
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::sum_tree::{MinTree, SumTree};
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Priority {
     /// p = |δ| + eps
     Proportional { eps: f64 },
@@ -137,5 +142,59 @@ impl PrioritizedReplay {
         }
         let weights = autograd::Tensor::from_vec([batch, 1], w);
         (self.buffer.gather(idx), weights)
+    }
+
+    /// Stores the buffer, the raw priorities and the tree leaves (the trees' inner nodes are
+    /// a function of their leaves, so rebuilding them gives identical values).
+    pub fn save_to(&self, ar: &mut Archive) {
+        self.buffer.save_to(ar);
+        let n = self.buffer.len();
+        ar.meta["priorities"] = serde_json::json!({
+            "alpha": self.alpha, "kind": self.kind, "max_raw": self.max_raw,
+            "ranks_stale": self.ranks_stale,
+        });
+        ar.put_f64("raw_priorities", &self.raw[..n]);
+        let leaves: Vec<f64> = (0..n).map(|i| self.sums.get(i)).collect();
+        ar.put_f64("tree_leaves", &leaves);
+    }
+    pub fn load_from(
+        ar: &mut Archive,
+        capacity: usize,
+        obs_dim: usize,
+        act_dim: usize,
+        alpha: f64,
+        kind: Priority,
+    ) -> Result<Self, RlError> {
+        #[derive(Deserialize)]
+        struct Meta {
+            alpha: f64,
+            kind: Priority,
+            max_raw: f64,
+            ranks_stale: bool,
+        }
+        let m: Meta = ar.meta_field("priorities")?;
+        if m.alpha != alpha || m.kind != kind {
+            return Err(RlError::config(format!(
+                "the checkpoint's prioritised replay has alpha {} and {:?}, this run wants {alpha} and {kind:?}",
+                m.alpha, m.kind
+            )));
+        }
+        let buffer = ReplayBuffer::load_from(ar, capacity, obs_dim, act_dim)?;
+        let n = buffer.len();
+        let mut p = PrioritizedReplay::new(capacity, obs_dim, act_dim, alpha, kind);
+        p.buffer = buffer;
+        p.raw[..n].copy_from_slice(&ar.take_f64("raw_priorities", n)?);
+        for (i, v) in ar.take_f64("tree_leaves", n)?.into_iter().enumerate() {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(RlError::config(format!(
+                    "the checkpoint's priority {v} at slot {i} is not a finite non-negative number"
+                )));
+            }
+            p.sums.set(i, v);
+            p.mins.set(i, v);
+        }
+        p.max_raw = m.max_raw;
+        p.ranks_stale = m.ranks_stale;
+        Ok(p)
     }
 }

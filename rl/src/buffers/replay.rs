@@ -4,8 +4,11 @@ use autograd::Tensor;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::Archive;
+use crate::error::RlError;
+
 /// One (possibly n-step) transition as stored.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Transition {
     pub obs: Vec<f32>,
     /// Continuous components, or the index of a discrete action as one value.
@@ -86,6 +89,12 @@ impl ReplayBuffer {
     pub fn capacity(&self) -> usize {
         self.capacity
     }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
     /// Stores `t`, overwriting the oldest entry when full; returns its slot.
     #[track_caller]
     pub fn push(&mut self, t: &Transition) -> usize {
@@ -151,5 +160,60 @@ impl ReplayBuffer {
             discounts: Tensor::from_vec([b, 1], rows(&self.discounts, 1)),
             indices,
         }
+    }
+
+    /// Stores the filled rows (the first `len` slots: a ring fills from slot 0) in `ar`.
+    pub fn save_to(&self, ar: &mut Archive) {
+        ar.meta["buffer"] = serde_json::json!({
+            "capacity": self.capacity, "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+            "head": self.head, "len": self.len,
+        });
+        let (n, o, a) = (self.len, self.obs_dim, self.act_dim);
+        ar.put_f32("obs", &self.obs[..n * o]);
+        ar.put_f32("actions", &self.actions[..n * a]);
+        ar.put_f32("rewards", &self.rewards[..n]);
+        ar.put_f32("next_obs", &self.next_obs[..n * o]);
+        ar.put_f32("dones", &self.dones[..n]);
+        ar.put_f32("discounts", &self.discounts[..n]);
+    }
+    /// The buffer saved by `save_to`, which must have this capacity and these dimensions.
+    pub fn load_from(
+        ar: &mut Archive,
+        capacity: usize,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> Result<Self, RlError> {
+        #[derive(Deserialize)]
+        struct Meta {
+            capacity: usize,
+            obs_dim: usize,
+            act_dim: usize,
+            head: usize,
+            len: usize,
+        }
+        let m: Meta = ar.meta_field("buffer")?;
+        if (m.capacity, m.obs_dim, m.act_dim) != (capacity, obs_dim, act_dim) {
+            return Err(RlError::config(format!(
+                "the checkpoint's replay holds capacity {} obs {} act {}, this run wants {capacity}, {obs_dim}, {act_dim}",
+                m.capacity, m.obs_dim, m.act_dim
+            )));
+        }
+        if m.len > capacity || m.head >= capacity || (m.len < capacity && m.head != m.len) {
+            return Err(RlError::config(format!(
+                "the checkpoint's replay is inconsistent (len {}, head {}, capacity {capacity})",
+                m.len, m.head
+            )));
+        }
+        let mut b = ReplayBuffer::new(capacity, obs_dim, act_dim);
+        let n = m.len;
+        b.obs[..n * obs_dim].copy_from_slice(&ar.take_f32("obs", n * obs_dim)?);
+        b.actions[..n * act_dim].copy_from_slice(&ar.take_f32("actions", n * act_dim)?);
+        b.rewards[..n].copy_from_slice(&ar.take_f32("rewards", n)?);
+        b.next_obs[..n * obs_dim].copy_from_slice(&ar.take_f32("next_obs", n * obs_dim)?);
+        b.dones[..n].copy_from_slice(&ar.take_f32("dones", n)?);
+        b.discounts[..n].copy_from_slice(&ar.take_f32("discounts", n)?);
+        b.head = m.head;
+        b.len = n;
+        Ok(b)
     }
 }
