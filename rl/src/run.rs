@@ -93,8 +93,13 @@ impl RunConfig {
                 };
                 // algorithms.md §21's verified CartPole settings are the defaults; the step
                 // budgets are the (CartPole 150k, Acrobot 100k)
+                // plus a learning rate decayed linearly to 0: with a constant rate the greedy
+                // policy often collapses late (CartPole 500 -> ~110 between evaluations;
+                // Acrobot episodes stuck at -500); the decay fixed Double DQN on Acrobot on
+                // all 5 seeds tried and lifted CartPole's final evaluation to 7 of 10 seeds
                 let mut trainer = OffPolicyConfig {
                     total_steps: if base == "cartpole" { 150_000 } else { 100_000 },
+                    lr_final_fraction: 0.0,
                     ..OffPolicyConfig::default()
                 };
                 if base == "ib" {
@@ -332,6 +337,9 @@ pub fn ib_thesis_trainer() -> OffPolicyConfig {
         eval_episodes: 10,
         seed: 123,
         lr_final_fraction: 1.0,
+        // the thesis trains on the cost divided by 100 (algorithms.md §19)
+        reward_scale: 0.01,
+        truncation_as_terminal: false,
     }
 }
 

@@ -207,7 +207,7 @@ impl Sac {
     }
 
     /// Critic step; returns |Q1 − y| per sample.
-    fn update_critics(
+    pub fn update_critics(
         &mut self,
         batch: &Batch,
         weights: Option<&Tensor>,
@@ -264,7 +264,7 @@ impl Sac {
     }
 
     /// Actor step, then (if autotuned) the temperature step.
-    fn update_actor_and_alpha(&mut self, batch: &Batch, rng: &mut Xoshiro256PlusPlus) {
+    pub fn update_actor_and_alpha(&mut self, batch: &Batch, rng: &mut Xoshiro256PlusPlus) {
         let b = batch.indices.len();
         let alpha = self.alpha();
         let (grads, actor_loss) = {

@@ -171,6 +171,12 @@ pub struct OffPolicyConfig {
     /// the last step (1.0: constant). A decaying rate keeps the final greedy policy from
     /// oscillating, which fixed-step thresholds measure.
     pub lr_final_fraction: f64,
+    /// Rewards are multiplied by this before they enter replay (what the learner sees);
+    /// logs and evaluations report the env's own rewards. The IB thesis trains on cost/100.
+    pub reward_scale: f64,
+    /// Store time-limit truncations as terminal (no bootstrap), as the IB thesis code and
+    /// several reference codes do (algorithms.md §20 rows 5, 12). Off: truncation bootstraps.
+    pub truncation_as_terminal: bool,
 }
 
 impl Default for OffPolicyConfig {
@@ -188,6 +194,8 @@ impl Default for OffPolicyConfig {
             eval_episodes: 10,
             seed: 1,
             lr_final_fraction: 1.0,
+            reward_scale: 1.0,
+            truncation_as_terminal: false,
         }
     }
 }
@@ -216,6 +224,9 @@ impl OffPolicyConfig {
         }
         if !(0.0..=1.0).contains(&self.lr_final_fraction) {
             return bad("lr_final_fraction", "must be in [0, 1]");
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale != 0.0) {
+            return bad("reward_scale", "must be a finite, non-zero number");
         }
         if let Some(p) = &self.per {
             if !(0.0..=1.0).contains(&p.alpha) {
@@ -504,9 +515,9 @@ impl<A: OffPolicyAgent> Trainer<A> {
         let t = Transition {
             obs: std::mem::take(&mut self.view),
             action: self.agent.encode_action(&a),
-            reward: s.reward as f32,
+            reward: (s.reward * self.cfg.reward_scale) as f32,
             next_obs: next_view.clone(),
-            terminated: s.terminated,
+            terminated: s.terminated || (self.cfg.truncation_as_terminal && s.truncated),
             discount: 0.0,
         };
         let done = s.terminated || s.truncated;

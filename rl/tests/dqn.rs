@@ -1,13 +1,10 @@
-//! DQN / Double DQN: the update rule on constructed cases, and learning on CartPole.
+//! DQN / Double DQN: the update rule on constructed cases (learning: tests/learning.rs).
 
 use autograd::Tensor;
-use envs::EnvSpec;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rl::buffers::{ReplayBuffer, Transition};
-use rl::dqn::dqn_for;
 use rl::dqn::{Dqn, DqnConfig, QNetwork, TdLoss};
-use rl::trainer::{OffPolicyConfig, train};
 
 fn batch_of(ts: &[Transition]) -> rl::buffers::Batch {
     let mut b = ReplayBuffer::new(ts.len(), ts[0].obs.len(), 1);
@@ -127,28 +124,4 @@ fn repeated_updates_fit_a_fixed_batch_and_the_dueling_head_works() {
         );
         assert_eq!(agent.q.q_values(&batch.obs).len(), 64 * 3);
     }
-}
-
-/// CartPole with the verified settings of algorithms.md §21, seed 1. Measured on seeds 1–5
-/// (`cargo run --release -p rl --example dqn_seeds`): every run reaches a greedy evaluation
-/// of 500 within 150k steps, but the *final* evaluation is ≥ 450 on only 2 of 5 (the policy
-/// oscillates late in training; LR decay lifted it to 4 of 5), so this test asserts the best
-/// evaluation against Gymnasium's solved threshold, 475. A uniformly random policy scores ~22.
-#[test]
-fn dqn_solves_cartpole_within_150k_steps() {
-    let cfg = OffPolicyConfig {
-        total_steps: 150_000,
-        seed: 1,
-        ..Default::default()
-    };
-    let spec = EnvSpec::parse("cartpole").unwrap();
-    let mut agent = dqn_for(&spec, DqnConfig::default(), cfg.seed).unwrap();
-    let evals = train(&spec, &mut agent, &cfg).unwrap();
-    let best = evals.iter().map(|e| e.mean).fold(f64::MIN, f64::max);
-    assert_eq!(evals.len(), 15);
-    assert!(
-        best >= 475.0,
-        "best greedy evaluation {best:.1} < 475: {:?}",
-        evals.iter().map(|e| e.mean.round()).collect::<Vec<_>>()
-    );
 }

@@ -1,13 +1,11 @@
-//! SAC: update structure on constructed cases, and learning on Pendulum.
+//! SAC: update structure on constructed cases (learning: tests/learning.rs).
 
-use autograd::Tensor;
-use envs::EnvSpec;
 use nn::Module;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rl::buffers::{ReplayBuffer, Transition};
-use rl::sac::{Sac, SacConfig, sac_for};
-use rl::trainer::{Clock, OffPolicyAgent, OffPolicyConfig, train};
+use rl::sac::{Sac, SacConfig};
+use rl::trainer::{Clock, OffPolicyAgent};
 
 fn params(m: &impl Module) -> Vec<f32> {
     let mut v = Vec::new();
@@ -143,40 +141,4 @@ fn temperature_falls_while_the_policy_is_more_random_than_the_target() {
     }
     // … so L_α = −α(log π + H̄) pushes log α down
     assert!(sac.alpha() < a0, "alpha {a0} -> {}", sac.alpha());
-}
-
-/// Pendulum with the verified settings of algorithms.md §21 (hidden 128-128, learning starts
-/// 5k), seed 1, against the threshold: final evaluation (10 deterministic episodes) ≥
-/// −200 after 20k steps. Measured on seeds 1–5 (`cargo run --release -p rl --example
-/// sac_seeds`): −186, −143, −100, −136, −157, from ≈ −1,230 for a random policy.
-#[test]
-fn sac_learns_pendulum_in_20k_steps() {
-    let spec = EnvSpec::parse("pendulum").unwrap();
-    let cfg = OffPolicyConfig {
-        total_steps: 20_000,
-        learning_starts: 5_000,
-        train_freq: 1,
-        buffer_size: 100_000,
-        eval_every: 5_000,
-        seed: 1,
-        ..Default::default()
-    };
-    let mut agent = sac_for(
-        &spec,
-        SacConfig {
-            hidden: vec![128, 128],
-            ..Default::default()
-        },
-        cfg.seed,
-    )
-    .unwrap();
-    let evals = train(&spec, &mut agent, &cfg).unwrap();
-    let last = evals.last().unwrap();
-    assert!(
-        last.mean >= -210.0,
-        "final evaluation {:.1}: {:?}",
-        last.mean,
-        evals.iter().map(|e| e.mean.round()).collect::<Vec<_>>()
-    );
-    let _ = Tensor::<f32>::zeros([1]);
 }

@@ -42,6 +42,7 @@ fn interrupted_run_resumes_bit_exactly_with_per_nstep_and_schedules() {
         eval_episodes: 2,
         seed: 9,
         lr_final_fraction: 0.1,
+        ..Default::default()
     };
     let dqn = DqnConfig {
         hidden: vec![32],

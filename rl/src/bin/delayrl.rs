@@ -26,6 +26,25 @@ enum Command {
     /// Train an agent; writes config.toml, metrics.jsonl, curve.csv, curve.svg, checkpoint/
     /// and summary.json into --out.
     Train(TrainArgs),
+    /// Rerun a paper's experiments and print its table beside ours.
+    Reproduce {
+        #[arg(value_parser = ["ib-thesis"])]
+        experiment: String,
+        /// 100 episodes per model instead of the thesis's 1,000 (about 4 minutes).
+        #[arg(long)]
+        quick: bool,
+        /// Episodes per model (overrides --quick).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        episodes: Option<u64>,
+        /// Output folder (default delayrl-runs/ib-thesis or delayrl-runs/ib-thesis-quick).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the contents of a non-empty --out.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Train a small MLP on sin(x) with the autograd engine and print the loss.
     Demo {
         #[arg(long, default_value_t = 0)]
@@ -244,6 +263,45 @@ fn main() -> ExitCode {
     };
     match command {
         Command::Train(args) => train(&args),
+        Command::Reproduce {
+            experiment: _,
+            quick,
+            episodes,
+            out,
+            force,
+            quiet,
+        } => {
+            let episodes = episodes.unwrap_or(if quick { 100 } else { 1_000 });
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(if quick {
+                    "delayrl-runs/ib-thesis-quick"
+                } else {
+                    "delayrl-runs/ib-thesis"
+                })
+            });
+            let mode = if force {
+                OutMode::Force
+            } else {
+                OutMode::Fresh
+            };
+            let progress = if quiet {
+                Progress::Quiet
+            } else {
+                Progress::Bar
+            };
+            match rl::reproduce::ib_thesis(&out, episodes, mode, progress) {
+                Ok(table) => {
+                    println!("{table}");
+                    println!("written to {}", out.join("table.md").display());
+                    ExitCode::SUCCESS
+                }
+                Err(e @ (RlError::Config(_) | RlError::Env(_))) => fail(e),
+                Err(e) => {
+                    eprintln!("delayrl: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::Demo { seed, steps } => {
             rl::demo::sin_regression(seed, steps as usize, |l| println!("{l}"));
             ExitCode::SUCCESS

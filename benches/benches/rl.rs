@@ -1,0 +1,108 @@
+//! RL update benchmarks, f32, one thread, as ratios against PyTorch run side by side:
+//! - the SAC gradient update, CleanRL style (../shared/baselines/bench_sac_update.py,
+//!   `full_update`): critic step (twin critics, targets), one actor step, one α step and the
+//!   Polyak update, batch 256, 256-256 networks, obs 17 and the Δ = 25 augmented obs 167,
+//!   act 6; batches pre-sampled (16 rotating), as the reference does; plus one action;
+//! - the DQN / Double DQN update on the IB thesis network 6→124→56→27, MSE, batch 64 and 128
+//!   (../shared/baselines/bench_dqn.py), plus one greedy action.
+//!
+//!     cargo bench -p delayrl-benches --bench rl [-- --repeats 15]
+
+use autograd::Tensor;
+use delayrl_benches::{bench, repeats_arg, report};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use rl::buffers::{Batch, ReplayBuffer, Transition};
+use rl::dqn::{Dqn, DqnConfig, TdLoss};
+use rl::sac::{Sac, SacConfig};
+use serde_json::json;
+
+/// 16 random batches of `batch` transitions (actions continuous in [−1, 1], or indices).
+fn batches(obs: usize, act: usize, discrete: Option<usize>, batch: usize) -> Vec<Batch> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+    let mut buf = ReplayBuffer::new(batch, obs, act);
+    (0..16)
+        .map(|_| {
+            for _ in 0..batch {
+                let normal = |rng: &mut Xoshiro256PlusPlus, n| {
+                    (0..n)
+                        .map(|_| rng.random_range(-2.0..2.0f32))
+                        .collect::<Vec<_>>()
+                };
+                let action = match discrete {
+                    Some(n) => vec![rng.random_range(0..n) as f32],
+                    None => (0..act).map(|_| rng.random_range(-1.0..1.0f32)).collect(),
+                };
+                buf.push(&Transition {
+                    obs: normal(&mut rng, obs),
+                    action,
+                    reward: rng.random_range(-1.0..1.0),
+                    next_obs: normal(&mut rng, obs),
+                    terminated: rng.random::<f64>() < 0.01,
+                    discount: 0.99,
+                });
+            }
+            buf.gather((0..batch).collect())
+        })
+        .collect()
+}
+
+fn main() {
+    let repeats = repeats_arg();
+    for (config, obs) in [("obs17_act6", 17), ("obs167_act6_delay25", 17 + 6 * 25)] {
+        let act = 6;
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+        let mut sac = Sac::new(obs, &[-1.0; 6], &[1.0; 6], SacConfig::default(), &mut rng);
+        let data = batches(obs, act, None, 256);
+        let mut k = 0;
+        let s = bench(&format!("sac_full_update_{config}"), repeats, 0.3, || {
+            k = (k + 1) % data.len();
+            sac.update_critics(&data[k], None, &mut rng);
+            sac.update_actor_and_alpha(&data[k], &mut rng);
+        });
+        report(
+            &s,
+            json!({"config": config, "obs_dim": obs, "act_dim": act, "batch": 256}),
+        );
+        let o: Vec<f32> = (0..obs).map(|i| (i as f32 * 0.37).sin()).collect();
+        let s = bench(&format!("sac_act_batch1_{config}"), repeats, 0.1, || {
+            std::hint::black_box(sac.action(&o, true, &mut rng));
+        });
+        report(&s, json!({"config": config}));
+    }
+    for (name, double, batch) in [
+        ("dqn_update_b64", false, 64),
+        ("ddqn_update_b64", true, 64),
+        ("dqn_update_b128", false, 128),
+    ] {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+        let cfg = DqnConfig {
+            hidden: vec![124, 56],
+            lr: 1e-4,
+            loss: TdLoss::Mse,
+            batch_size: batch,
+            double,
+            max_grad_norm: 0.0,
+            ..Default::default()
+        };
+        let mut dqn = Dqn::new(6, 27, cfg, &mut rng);
+        let data = batches(6, 1, Some(27), batch);
+        let mut k = 0;
+        let s = bench(name, repeats, 0.2, || {
+            k = (k + 1) % data.len();
+            std::hint::black_box(dqn.update(&data[k], None));
+        });
+        report(
+            &s,
+            json!({"net": [6, 124, 56, 27], "batch": batch, "double": double}),
+        );
+        if name == "dqn_update_b64" {
+            let o = [0.1f32, -0.3, 0.5, 0.2, -0.1, 0.4];
+            let s = bench("dqn_greedy_act_batch1", repeats, 0.1, || {
+                std::hint::black_box(dqn.act(&o, 0.0, &mut rng));
+            });
+            report(&s, json!({}));
+        }
+    }
+    let _ = Tensor::<f32>::zeros([1]);
+}
