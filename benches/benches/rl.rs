@@ -104,5 +104,35 @@ fn main() {
             report(&s, json!({}));
         }
     }
+    // end to end: SAC on Pendulum after warm-up, one update per env step (the preset's loop:
+    // act, env step, replay push, sample, update), 256-256 networks and the 128-128 preset
+    for hidden in [vec![256, 256], vec![128, 128]] {
+        let spec = envs::EnvSpec::parse("pendulum").unwrap();
+        let cfg = rl::trainer::OffPolicyConfig {
+            total_steps: 1_000_000,
+            learning_starts: 1_000,
+            train_freq: 1,
+            buffer_size: 100_000,
+            eval_every: 1_000_000,
+            ..Default::default()
+        };
+        let sac_cfg = SacConfig {
+            hidden: hidden.clone(),
+            ..Default::default()
+        };
+        let agent = rl::sac::sac_for(&spec, sac_cfg, 1).unwrap();
+        let mut trainer = rl::trainer::Trainer::new(&spec, agent, &cfg).unwrap();
+        trainer.run_until(1_000, &mut |_, _| Ok(())).unwrap();
+        let mut at = 1_000;
+        let name = format!("sac_e2e_pendulum_{}x{}_per_env_step", hidden[0], hidden[1]);
+        let s = bench(&name, repeats, 0.3, || {
+            at += 1;
+            trainer.run_until(at, &mut |_, _| Ok(())).unwrap();
+        });
+        report(
+            &s,
+            json!({"env": "pendulum", "hidden": hidden, "env_steps_per_second": 1e6 / s.median_us}),
+        );
+    }
     let _ = Tensor::<f32>::zeros([1]);
 }

@@ -39,6 +39,14 @@ pub fn learning_curve_svg(
             .configure_mesh()
             .x_desc("environment steps")
             .y_desc("return")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| {
+                if (hi - lo) >= 10.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                }
+            })
             .draw()
             .map_err(|e| e.to_string())?;
         let dots = RGBColor(230, 120, 40).mix(0.35);

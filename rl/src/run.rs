@@ -548,9 +548,15 @@ pub fn execute(
     };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({rate}, eta {eta}) {msg}",
         )
-        .expect("valid template"),
+        .expect("valid template")
+        .with_key(
+            "rate",
+            |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{:.0} steps/s", s.per_sec());
+            },
+        ),
     );
     bar.set_prefix(cfg.algo.clone());
     bar.set_position(trainer.clock().step);
@@ -613,6 +619,9 @@ pub fn execute(
         Ok(())
     })?;
     bar.finish();
+    if !bar.is_hidden() {
+        eprintln!();
+    }
     let wall_seconds = wall_before + start.elapsed().as_secs_f64();
 
     // 4. the summary

@@ -421,3 +421,43 @@ fn list_shows_the_algorithms() {
         assert!(out.contains(needle), "`{needle}` missing from:\n{out}");
     }
 }
+
+/// The config example in the README works as documented.
+#[test]
+fn the_readme_config_example_runs() {
+    let readme = fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+    let start = readme
+        .find("```toml\n")
+        .expect("a toml block in the README")
+        + 8;
+    let end = start + readme[start..].find("```").unwrap();
+    let text: String = readme[start..end]
+        .lines()
+        .map(|l| l.trim_start())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let dir = scratch("readme");
+    let cfg = write_config(&dir, &text);
+    let out = dir.join("run");
+    let (code, _, stderr) = delayrl(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--steps",
+        "1500",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{stderr}\n{text}");
+    let resolved = fs::read_to_string(out.join("config.toml")).unwrap();
+    for needle in [
+        "[trainer.per]",
+        "alpha = 0.6",
+        "hidden = [256, 256]",
+        "kind = \"polyak\"",
+        "cartpole:delay=2",
+    ] {
+        assert!(resolved.contains(needle), "`{needle}` not in\n{resolved}");
+    }
+}

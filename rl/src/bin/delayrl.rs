@@ -30,7 +30,7 @@ enum Command {
     Reproduce {
         #[arg(value_parser = ["ib-thesis"])]
         experiment: String,
-        /// 100 episodes per model instead of the thesis's 1,000 (about 4 minutes).
+        /// 200 episodes per model instead of the thesis's 1,000 (a few minutes).
         #[arg(long)]
         quick: bool,
         /// Episodes per model (overrides --quick).
@@ -271,7 +271,7 @@ fn main() -> ExitCode {
             force,
             quiet,
         } => {
-            let episodes = episodes.unwrap_or(if quick { 100 } else { 1_000 });
+            let episodes = episodes.unwrap_or(if quick { 200 } else { 1_000 });
             let out = out.unwrap_or_else(|| {
                 PathBuf::from(if quick {
                     "delayrl-runs/ib-thesis-quick"
