@@ -41,6 +41,8 @@ pub trait Float:
     const NEG_INFINITY: Self;
     /// Machine epsilon.
     const EPSILON: Self;
+    /// The smallest positive normal number; below it lie the subnormals.
+    const MIN_POSITIVE: Self;
     /// "f32" or "f64", for file headers and messages.
     const NAME: &'static str;
 
@@ -91,6 +93,7 @@ macro_rules! impl_float {
             const INFINITY: Self = $t::INFINITY;
             const NEG_INFINITY: Self = $t::NEG_INFINITY;
             const EPSILON: Self = $t::EPSILON;
+            const MIN_POSITIVE: Self = $t::MIN_POSITIVE;
             const NAME: &'static str = stringify!($t);
 
             #[inline(always)]

@@ -363,3 +363,49 @@ fn adam_state_resumes_bit_exactly() {
         "{err}"
     );
 }
+
+/// A gradient that falls to 0 (a dead ReLU unit) lets Adam's moments decay geometrically;
+/// they are flushed to 0 instead of crawling through the (very slow) subnormal range, and
+/// the parameter still follows the unflushed recurrence (computed here in f64).
+#[test]
+fn adam_flushes_subnormal_moments_without_changing_the_trajectory() {
+    let mut p = Param::new(Tensor::<f32>::from_vec([2], vec![0.5, 0.5]));
+    let mut opt = Adam::new(&p, AdamConfig::lr(1e-3));
+    let grads_of = |p: &Param<f32>, g0: f32| {
+        let mut g = Graph::new();
+        let v = g.param(p);
+        let c = g.constant(Tensor::from_vec([2], vec![g0, 1.0]));
+        let prod = g.mul(v, c);
+        let l = g.sum(prod);
+        g.backward(l)
+    };
+    // reference recurrence for element 0 in f64, without any flush
+    let (b1, b2, lr, eps) = (0.9f64, 0.999f64, 1e-3f64, 1e-8f64);
+    let (mut m, mut v, mut th) = (0.0f64, 0.0f64, 0.5f64);
+    let steps = 90_000;
+    for t in 1..=steps {
+        let g0 = if t == 1 { 1.0 } else { 0.0 };
+        let grads = grads_of(&p, g0 as f32);
+        opt.step(&mut p, &grads);
+        m = b1 * m + (1.0 - b1) * g0;
+        v = b2 * v + (1.0 - b2) * g0 * g0;
+        let (bc1, bc2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+        th -= lr / bc1 * m / ((v / bc2).sqrt() + eps);
+    }
+    let state = serde_json::to_value(&opt).unwrap();
+    for key in ["m", "v"] {
+        for t in state[key].as_array().unwrap() {
+            for x in t["data"].as_array().unwrap() {
+                let x = x.as_f64().unwrap() as f32;
+                assert!(x == 0.0 || x.is_normal(), "{key} holds the subnormal {x:e}");
+            }
+        }
+    }
+    // unflushed, element 0 would now hold m = 0.1·0.9^t (0 since t ≈ 900) and the subnormal
+    // v = 1e-3 · 0.999^90000 ≈ 8e-43 (subnormal from t ≈ 80.6k to ≈ 96.8k): flushed to 0
+    assert!((1e-3f64 * 0.999f64.powi(steps) as f64) < f32::MIN_POSITIVE as f64);
+    assert_eq!(state["m"][0]["data"][0].as_f64().unwrap(), 0.0);
+    assert_eq!(state["v"][0]["data"][0].as_f64().unwrap(), 0.0);
+    let ours = p.value.data()[0] as f64;
+    assert!((ours - th).abs() <= 1e-6 * th.abs(), "{ours} vs {th}");
+}

@@ -3,7 +3,7 @@
 use autograd::{Float, Grads, Shape, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::{Optimizer, check_state, for_each_with_grad, zeros_like};
+use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_like};
 use crate::error::NnError;
 use crate::module::Module;
 
@@ -112,8 +112,8 @@ impl<T: Float> Optimizer<T> for Adam<T> {
             let (m, v) = (ms[i].data_mut(), vs[i].data_mut());
             for (((th, &gr), m), v) in theta.iter_mut().zip(g.data()).zip(m).zip(v) {
                 let gr = gr + l2 * *th;
-                *m = tb1 * *m + ob1 * gr; // m ← β₁m + (1 − β₁)g
-                *v = tb2 * *v + ob2 * gr * gr; // v ← β₂v + (1 − β₂)g²
+                *m = flush_subnormal(tb1 * *m + ob1 * gr); // m ← β₁m + (1 − β₁)g
+                *v = flush_subnormal(tb2 * *v + ob2 * gr * gr); // v ← β₂v + (1 − β₂)g²
                 // θ ← θ − lr/(1 − β₁^t) · m / (√v/√(1 − β₂^t) + ε)   (eps outside the sqrt)
                 *th -= step_size * *m / (v.sqrt() * inv_bc2 + teps);
             }

@@ -94,3 +94,17 @@ pub(crate) fn check_state<T: Float, M: Module<T>>(
     }
     Ok(())
 }
+
+/// 0 for subnormal values. A parameter whose gradient stays 0 (a dead ReLU unit) has its
+/// moments decay geometrically through the subnormal range, where x86 arithmetic is ~100×
+/// slower: over a long run this made Adam 54 % of a DQN run's time. The update such a moment
+/// contributes is below 1e-30 · lr, so flushing it (what FTZ/DAZ hardware modes do) changes
+/// nothing a model can see; normal values are untouched.
+#[inline(always)]
+pub(crate) fn flush_subnormal<T: Float>(x: T) -> T {
+    if x.abs() < T::MIN_POSITIVE {
+        T::ZERO
+    } else {
+        x
+    }
+}

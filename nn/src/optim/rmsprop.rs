@@ -3,7 +3,7 @@
 use autograd::{Float, Grads, Shape, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::{Optimizer, check_state, for_each_with_grad, zeros_like};
+use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_like};
 use crate::error::NnError;
 use crate::module::Module;
 
@@ -78,15 +78,15 @@ impl<T: Float> Optimizer<T> for RmsProp<T> {
             let (sq, ga, mo) = (sq[i].data_mut(), ga[i].data_mut(), mo[i].data_mut());
             for (k, (th, &gr)) in p.value.data_mut().iter_mut().zip(g.data()).enumerate() {
                 let gr = gr + wd * *th;
-                sq[k] = a * sq[k] + oa * gr * gr; // E[g²] ← αE[g²] + (1 − α)g²
+                sq[k] = flush_subnormal(a * sq[k] + oa * gr * gr); // E[g²] ← αE[g²] + (1 − α)g²
                 let avg = if c.centered {
-                    ga[k] = a * ga[k] + oa * gr; // E[g] ← αE[g] + (1 − α)g
+                    ga[k] = flush_subnormal(a * ga[k] + oa * gr); // E[g] ← αE[g] + (1 − α)g
                     (sq[k] - ga[k] * ga[k]).sqrt() + eps
                 } else {
                     sq[k].sqrt() + eps
                 };
                 if c.momentum > 0.0 {
-                    mo[k] = mu * mo[k] + gr / avg;
+                    mo[k] = flush_subnormal(mu * mo[k] + gr / avg);
                     *th -= lr * mo[k];
                 } else {
                     *th -= lr * gr / avg;

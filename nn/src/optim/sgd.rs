@@ -3,7 +3,7 @@
 use autograd::{Float, Grads, Shape, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::{Optimizer, check_state, for_each_with_grad, zeros_like};
+use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_like};
 use crate::error::NnError;
 use crate::module::Module;
 
@@ -95,7 +95,11 @@ impl<T: Float> Optimizer<T> for Sgd<T> {
                 let mut d = gr + wd * *th; // d = g + λθ
                 if c.momentum != 0.0 {
                     // b ← d on the first step, then b ← μb + (1 − dampening)d
-                    *b = if first { d } else { mu * *b + damp * d };
+                    *b = if first {
+                        d
+                    } else {
+                        flush_subnormal(mu * *b + damp * d)
+                    };
                     d = if c.nesterov { d + mu * *b } else { *b };
                 }
                 *th -= lr * d;

@@ -6,6 +6,8 @@
 //! w_i = (N·P(i))^{−β} / max_j w_j, where max_j w_j = (N·P_min)^{−β} comes from the min-tree.
 //! New transitions get the largest priority seen so far.
 //!
+//! Powers use the pure-Rust `libm::pow` (see rl/Cargo.toml for why not glibc's).
+//!
 //! Rank-based priorities depend on every |δ|, so the ranks are recomputed (a sort, O(N log N))
 //! before a sample whenever priorities have changed since the last one.
 
@@ -65,7 +67,7 @@ impl PrioritizedReplay {
         self.buffer.is_empty()
     }
     fn set_leaf(&mut self, i: usize, p: f64) {
-        let v = p.powf(self.alpha);
+        let v = libm::pow(p, self.alpha);
         self.sums.set(i, v);
         self.mins.set(i, v);
     }
@@ -130,7 +132,7 @@ impl PrioritizedReplay {
         let total = self.sums.total();
         let segment = total / batch as f64;
         let n = self.buffer.len() as f64;
-        let max_w = (n * self.mins.min() / total).powf(-beta);
+        let max_w = libm::pow(n * self.mins.min() / total, -beta);
         let mut idx = Vec::with_capacity(batch);
         let mut w = Vec::with_capacity(batch);
         for k in 0..batch {
@@ -138,7 +140,7 @@ impl PrioritizedReplay {
             let i = self.sums.find(mass).min(self.buffer.len() - 1);
             let p = self.sums.get(i) / total;
             idx.push(i);
-            w.push(((n * p).powf(-beta) / max_w) as f32);
+            w.push((libm::pow(n * p, -beta) / max_w) as f32);
         }
         let weights = autograd::Tensor::from_vec([batch, 1], w);
         (self.buffer.gather(idx), weights)
