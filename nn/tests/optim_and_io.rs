@@ -403,7 +403,7 @@ fn adam_flushes_subnormal_moments_without_changing_the_trajectory() {
     }
     // unflushed, element 0 would now hold m = 0.1·0.9^t (0 since t ≈ 900) and the subnormal
     // v = 1e-3 · 0.999^90000 ≈ 8e-43 (subnormal from t ≈ 80.6k to ≈ 96.8k): flushed to 0
-    assert!((1e-3f64 * 0.999f64.powi(steps) as f64) < f32::MIN_POSITIVE as f64);
+    assert!((1e-3f64 * 0.999f64.powi(steps)) < f32::MIN_POSITIVE as f64);
     assert_eq!(state["m"][0]["data"][0].as_f64().unwrap(), 0.0);
     assert_eq!(state["v"][0]["data"][0].as_f64().unwrap(), 0.0);
     let ours = p.value.data()[0] as f64;
