@@ -10,6 +10,7 @@ pub mod delay;
 pub mod industrial_benchmark;
 pub mod lqr;
 pub mod math;
+pub mod planar;
 pub mod registry;
 pub mod vec_env;
 

@@ -222,7 +222,16 @@ fn resume_equals_uninterrupted(name: &str, config: &str) {
 
 #[test]
 fn dqn_resume_is_bit_exact() {
-    resume_equals_uninterrupted("resume_dqn", SMALL_DQN);
+    // extending a run from 2k to 4k steps keeps it bit-exact when no schedule spans the run:
+    // the DQN presets decay the learning rate (and PER anneals β) over total_steps, which
+    // extending changes
+    // (an interrupted run resumed with its own total is exact with the decay too:
+    // tests/trainer.rs)
+    let config = SMALL_DQN.replace(
+        "eval_episodes = 3",
+        "eval_episodes = 3\nlr_final_fraction = 1.0\nn_step = 2",
+    );
+    resume_equals_uninterrupted("resume_dqn", &config);
 }
 
 #[test]
