@@ -235,3 +235,74 @@ fn mass_matrix_is_spd_and_the_hessian_of_kinetic_energy() {
         }
     }
 }
+
+/// Free flight (no contacts or limits), 200 simulation steps with MuJoCo's Euler (implicit
+/// damping) and RK4, control u_j(k) = 0.5 sin(0.1 k (j+1) + j) held per control step:
+/// every step's qpos and qvel within 1e-9 of MuJoCo's.
+#[test]
+fn free_flight_trajectories_match_mujoco_with_euler_and_rk4() {
+    use envs::planar::Integrator;
+    let data: Value = serde_json::from_str(include_str!("data/walkers/free_flight.json")).unwrap();
+    for name in ROBOTS {
+        let m = robot(name);
+        let ff = &data["models"][name];
+        for (key, integrator) in [("euler", Integrator::Euler), ("rk4", Integrator::Rk4)] {
+            let (mut q, mut v) = (vec_of(&ff["initial_qpos"]), vec_of(&ff["initial_qvel"]));
+            let qs = ff[key]["qpos_after_each_sim_step"].as_array().unwrap();
+            let vs = ff[key]["qvel_after_each_sim_step"].as_array().unwrap();
+            assert_eq!(qs.len(), 200);
+            for step in 0..200 {
+                let k = (step / m.frame_skip) as f64;
+                let ctrl: Vec<f64> = (0..m.nu())
+                    .map(|j| 0.5 * (0.1 * k * (j as f64 + 1.0) + j as f64).sin())
+                    .collect();
+                m.step_free(&mut q, &mut v, &ctrl, integrator);
+                let at = format!("{name} {key} step {step}");
+                check(&format!("{at} qpos"), &q, &vec_of(&qs[step]), 1e-9);
+                check(&format!("{at} qvel"), &v, &vec_of(&vs[step]), 1e-9);
+            }
+        }
+    }
+}
+
+/// Without damping, springs, actuation or contact the energy is conserved (RK4, small step)
+/// and the horizontal momentum is constant in free flight.
+#[test]
+fn energy_and_momentum_are_conserved_in_undamped_free_flight() {
+    use envs::planar::Integrator;
+    for name in ROBOTS {
+        let mut m = robot(name);
+        for d in &mut m.dofs {
+            d.damping = 0.0;
+            d.stiffness = 0.0;
+        }
+        m.timestep = 1e-4;
+        let mut q = m.qpos0.clone();
+        q[1] += 3.0;
+        let nv = m.nv();
+        let mut v: Vec<f64> = (0..nv).map(|k| 0.3 * ((k as f64) * 1.7).sin()).collect();
+        let zero = vec![0.0; m.nu()];
+        let energy = |q: &[f64], v: &[f64]| {
+            let (t, u) = m.energies(q, v);
+            t + u
+        };
+        // horizontal momentum p_x = Σ m_b ċ_b,x = (M v)_0 (row 0 of M is Σ m_b J_cb,x)
+        let momentum_x = |q: &[f64], v: &[f64]| {
+            let mm = m.mass_matrix(q);
+            (0..nv).map(|j| mm[j] * v[j]).sum::<f64>()
+        };
+        let (e0, p0) = (energy(&q, &v), momentum_x(&q, &v));
+        for _ in 0..2_000 {
+            m.step_free(&mut q, &mut v, &zero, Integrator::Rk4);
+        }
+        let (e1, p1) = (energy(&q, &v), momentum_x(&q, &v));
+        assert!(
+            (e1 - e0).abs() < 1e-8 * e0.abs(),
+            "{name}: energy {e0} -> {e1}"
+        );
+        assert!(
+            (p1 - p0).abs() < 1e-9 * p0.abs().max(1.0),
+            "{name}: momentum {p0} -> {p1}"
+        );
+    }
+}

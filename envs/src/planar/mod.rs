@@ -5,6 +5,7 @@
 //! passive and actuator forces, energies. Contacts, joint limits and the integrators follow.
 
 pub mod dynamics;
+pub mod integrate;
 pub mod model;
 pub mod robots;
 
