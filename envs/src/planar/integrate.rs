@@ -1,26 +1,65 @@
 //! Integrators (walkers.md §6), as MuJoCo steps: semi-implicit Euler with implicit joint
-//! damping, and classical RK4 with the full evaluation at every stage. This part covers the
-//! smooth dynamics (free flight: no contacts or limits); the constraint forces join the
-//! evaluation with the contact solver.
+//! damping, and classical RK4 with the full evaluation (collision, rows, solve) at every
+//! stage. One environment step holds the control for `frame_skip` simulation steps.
 
+use super::constraints::InverseWeights;
 use super::dynamics::solve_spd;
 use super::model::{Integrator, Model};
 
 impl Model {
-    /// One simulation step of length `timestep` without contacts or joint limits, with the
-    /// control held constant.
-    pub fn step_free(&self, q: &mut [f64], v: &mut [f64], ctrl: &[f64], integrator: Integrator) {
+    /// (qacc, total generalised force f_smooth + Jᵀf) at (q, v); contacts and limits only
+    /// with `constraints`.
+    fn evaluate(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        ctrl: &[f64],
+        constraints: Option<&InverseWeights>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        match constraints {
+            None => {
+                let f = self.smooth_force(q, v, ctrl);
+                (solve_spd(&self.mass_matrix(q), &f), f)
+            }
+            Some(inv) => {
+                let s = self.constrained_acceleration(q, v, ctrl, inv);
+                let total = s
+                    .qfrc_smooth
+                    .iter()
+                    .zip(&s.qfrc_constraint)
+                    .map(|(a, b)| a + b)
+                    .collect();
+                (s.qacc, total)
+            }
+        }
+    }
+
+    /// One simulation step of length `timestep` with `integrator`, the control held constant.
+    pub fn step_with(
+        &self,
+        q: &mut [f64],
+        v: &mut [f64],
+        ctrl: &[f64],
+        integrator: Integrator,
+        constraints: Option<&InverseWeights>,
+    ) {
         let h = self.timestep;
         let nv = self.nv();
         match integrator {
             Integrator::Euler => {
-                // ã = (M + h·diag(damping))⁻¹ f_smooth: MuJoCo integrates the damping
-                // implicitly; then v⁺ = v + h ã, q⁺ = q + h v⁺ (semi-implicit)
-                let mut m = self.mass_matrix(q);
-                for (k, d) in self.dofs.iter().enumerate() {
-                    m[k * nv + k] += h * d.damping;
-                }
-                let a = solve_spd(&m, &self.smooth_force(q, v, ctrl));
+                // the forces are solved with M; if any joint is damped, MuJoCo then integrates
+                // the damping implicitly: ã = (M + h·diag(damping))⁻¹ (f_smooth + Jᵀf).
+                // v⁺ = v + h ã, q⁺ = q + h v⁺ (semi-implicit)
+                let (qacc, force) = self.evaluate(q, v, ctrl, constraints);
+                let a = if self.dofs.iter().any(|d| d.damping > 0.0) {
+                    let mut m = self.mass_matrix(q);
+                    for (k, d) in self.dofs.iter().enumerate() {
+                        m[k * nv + k] += h * d.damping;
+                    }
+                    solve_spd(&m, &force)
+                } else {
+                    qacc
+                };
                 for k in 0..nv {
                     v[k] += h * a[k];
                     q[k] += h * v[k];
@@ -28,7 +67,7 @@ impl Model {
             }
             Integrator::Rk4 => {
                 // Butcher tableau c = (0, ½, ½, 1), b = (1/6, 1/3, 1/3, 1/6) on (q, v)
-                let accel = |q: &[f64], v: &[f64]| self.unconstrained_acceleration(q, v, ctrl);
+                let accel = |q: &[f64], v: &[f64]| self.evaluate(q, v, ctrl, constraints).0;
                 let at = |base: &[f64], slope: &[f64], s: f64| -> Vec<f64> {
                     base.iter().zip(slope).map(|(b, d)| b + s * d).collect()
                 };
@@ -44,6 +83,23 @@ impl Model {
                     v[k] += h / 6.0 * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k]);
                 }
             }
+        }
+    }
+
+    /// One simulation step without contacts or joint limits (free flight).
+    pub fn step_free(&self, q: &mut [f64], v: &mut [f64], ctrl: &[f64], integrator: Integrator) {
+        self.step_with(q, v, ctrl, integrator, None)
+    }
+
+    /// One simulation step of the full model with its own integrator.
+    pub fn step(&self, q: &mut [f64], v: &mut [f64], ctrl: &[f64], inv: &InverseWeights) {
+        self.step_with(q, v, ctrl, self.integrator, Some(inv))
+    }
+
+    /// One control step: `frame_skip` simulation steps with `ctrl` held.
+    pub fn control_step(&self, q: &mut [f64], v: &mut [f64], ctrl: &[f64], inv: &InverseWeights) {
+        for _ in 0..self.frame_skip {
+            self.step(q, v, ctrl, inv);
         }
     }
 }
