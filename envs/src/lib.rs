@@ -13,6 +13,7 @@ pub mod math;
 pub mod planar;
 pub mod registry;
 pub mod vec_env;
+pub mod walkers;
 
 pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 pub use classic::cartpole::{CartPole, CartPoleConfig, Integrator};

@@ -14,6 +14,7 @@ use crate::delay::{
 };
 use crate::industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 use crate::lqr::{Lqr, LqrConfig};
+use crate::walkers::{Walker, WalkerKind};
 
 /// One documented option of an env.
 #[derive(Clone, Debug)]
@@ -92,6 +93,21 @@ pub fn catalogue() -> Vec<EnvInfo> {
                 opt("g", "10.0", "gravity"),
                 opt("max_steps", "200", "time limit"),
             ],
+        },
+        EnvInfo {
+            name: "hopper",
+            summary: "Hopper-v4 on the planar simulator (MuJoCo's model and contacts): hop forward, 3 torques, 1000 steps",
+            options: vec![opt("max_steps", "1000", "time limit")],
+        },
+        EnvInfo {
+            name: "walker2d",
+            summary: "Walker2d-v4 on the planar simulator: walk forward, 6 torques, 1000 steps",
+            options: vec![opt("max_steps", "1000", "time limit")],
+        },
+        EnvInfo {
+            name: "halfcheetah",
+            summary: "HalfCheetah-v4 on the planar simulator: run forward, 6 torques, 1000 steps, never terminates",
+            options: vec![opt("max_steps", "1000", "time limit")],
         },
         EnvInfo {
             name: "ib",
@@ -319,6 +335,9 @@ impl EnvSpec {
                 g: self.get("g", 10.0)?,
                 max_episode_steps: limit(200)?,
             })?),
+            "hopper" => Box::new(Walker::new(WalkerKind::Hopper, limit(1000)?)),
+            "walker2d" => Box::new(Walker::new(WalkerKind::Walker2d, limit(1000)?)),
+            "halfcheetah" => Box::new(Walker::new(WalkerKind::HalfCheetah, limit(1000)?)),
             "ib" => {
                 let actions = match self.get("actions", "continuous".to_string())?.as_str() {
                     "continuous" => IbActions::Continuous,
