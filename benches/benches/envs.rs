@@ -34,6 +34,9 @@ fn main() {
         "lqr",
         "ib",
         "ib:actions=discrete",
+        "hopper",
+        "walker2d",
+        "halfcheetah",
     ] {
         let mut env: Box<dyn Env> = EnvSpec::parse(spec).unwrap().build_env().unwrap();
         let space = env.action_space();

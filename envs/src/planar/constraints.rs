@@ -9,7 +9,7 @@
 //! The forces solve min_{f ≥ 0} ½ fᵀ(A + R)f + fᵀ(J a_0 − aref), A = J M⁻¹ Jᵀ (§5.4), by
 //! projected Gauss–Seidel; then a = a_0 + M⁻¹ Jᵀ f.
 
-use super::dynamics::{Kinematics, solve_spd};
+use super::dynamics::{Kinematics, SpdFactor};
 use super::model::Model;
 
 /// What a constraint row constrains.
@@ -88,15 +88,13 @@ impl Model {
     /// The constant inverse weights at the reference pose.
     pub fn inverse_weights(&self) -> InverseWeights {
         let nv = self.nv();
-        let m0 = self.mass_matrix(&self.qpos0);
+        let m0 = SpdFactor::new(&self.mass_matrix(&self.qpos0));
         let kin = self.kinematics(&self.qpos0);
         // M₀⁻¹ column by column
-        let inv_cols: Vec<Vec<f64>> = (0..nv)
-            .map(|k| {
-                let e: Vec<f64> = (0..nv).map(|i| if i == k { 1.0 } else { 0.0 }).collect();
-                solve_spd(&m0, &e)
-            })
+        let unit: Vec<Vec<f64>> = (0..nv)
+            .map(|k| (0..nv).map(|i| if i == k { 1.0 } else { 0.0 }).collect())
             .collect();
+        let inv_cols = m0.solve_many(&unit.iter().map(|e| e.as_slice()).collect::<Vec<_>>());
         let quad = |row: &[f64]| -> f64 {
             (0..nv)
                 .map(|i| {
@@ -229,9 +227,9 @@ impl Model {
         inv: &InverseWeights,
     ) -> Solved {
         let nv = self.nv();
-        let m = self.mass_matrix(q);
+        let m = SpdFactor::new(&self.mass_matrix(q));
         let f_smooth = self.smooth_force(q, v, ctrl);
-        let a0 = solve_spd(&m, &f_smooth);
+        let a0 = m.solve(&f_smooth);
         let rows = self.constraint_rows(q, v, inv);
         let n = rows.len();
         if n == 0 {
@@ -244,7 +242,7 @@ impl Model {
             };
         }
         // A = J M⁻¹ Jᵀ through M⁻¹ Jᵀ columns
-        let minv_jt: Vec<Vec<f64>> = rows.iter().map(|r| solve_spd(&m, &r.jac)).collect();
+        let minv_jt = m.solve_many(&rows.iter().map(|r| r.jac.as_slice()).collect::<Vec<_>>());
         let mut a = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {

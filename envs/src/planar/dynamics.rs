@@ -206,14 +206,38 @@ impl Model {
     }
 }
 
+/// The Cholesky factor of a symmetric positive definite row-major matrix (faer's LLᵀ),
+/// factored once and reused for any number of right-hand sides.
+pub struct SpdFactor {
+    n: usize,
+    llt: faer::linalg::solvers::Llt<f64>,
+}
+
+impl SpdFactor {
+    pub fn new(a: &[f64]) -> Self {
+        let n = (a.len() as f64).sqrt() as usize;
+        assert_eq!(n * n, a.len(), "SpdFactor: not a square matrix");
+        let mat = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
+        let llt = mat
+            .llt(faer::Side::Lower)
+            .expect("the mass matrix is positive definite");
+        SpdFactor { n, llt }
+    }
+    /// A⁻¹ b.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        self.solve_many(&[b]).pop().expect("one column")
+    }
+    /// A⁻¹ b for every b of `rhs`, in one multi-column solve.
+    pub fn solve_many(&self, rhs: &[&[f64]]) -> Vec<Vec<f64>> {
+        let b = faer::Mat::<f64>::from_fn(self.n, rhs.len(), |i, j| rhs[j][i]);
+        let x = faer::linalg::solvers::Solve::solve(&self.llt, &b);
+        (0..rhs.len())
+            .map(|j| (0..self.n).map(|i| x[(i, j)]).collect())
+            .collect()
+    }
+}
+
 /// x = A⁻¹ b for a symmetric positive definite row-major A, through faer's Cholesky.
 pub fn solve_spd(a: &[f64], b: &[f64]) -> Vec<f64> {
-    let n = b.len();
-    let mat = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
-    let rhs = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
-    let llt = mat
-        .llt(faer::Side::Lower)
-        .expect("the mass matrix is positive definite");
-    let x = faer::linalg::solvers::Solve::solve(&llt, &rhs);
-    (0..n).map(|i| x[(i, 0)]).collect()
+    SpdFactor::new(a).solve(b)
 }

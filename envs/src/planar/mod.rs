@@ -11,5 +11,5 @@ pub mod model;
 pub mod robots;
 
 pub use constraints::{InverseWeights, Row, RowKind, Solved};
-pub use dynamics::{Kinematics, solve_spd};
+pub use dynamics::{Kinematics, SpdFactor, solve_spd};
 pub use model::{Actuator, Body, Capsule, Dof, Floor, Integrator, Model};
