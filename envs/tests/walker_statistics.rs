@@ -10,11 +10,12 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde_json::Value;
 
-/// Cells that do not match yet, with what was measured (kept visible here and in the README,
-/// not silently dropped): Hopper with uniformly random actions survives ~20% longer than in
-/// MuJoCo (return 18.0 ± 13.2, length 23.1 over seeds 0–99; 17.5–19.8 over other seed sets;
-/// MuJoCo 14.08 ± 8.81, length 19.3), while its zero-action cell and every one-step and
-/// 100-step comparison with MuJoCo's own trajectories agree.
+/// Cells where our own random streams differ from MuJoCo's sample at the 1% level, with why:
+/// Hopper with random actions: ours 19.1 ± 14.3 (length 23.0) against MuJoCo's 14.08 ± 8.81
+/// (19.3). Not the physics: replaying MuJoCo's own resets and NumPy actions reproduces all 100
+/// reference episodes, lengths exactly and returns to 1e-6
+/// (`hopper_random_episodes_replay_mujoco_exactly`), and MuJoCo itself with another NumPy
+/// seed set (500000 + i) gives a mean length of 22.7: the reference sample is a low one.
 const KNOWN_OPEN: &[(&str, &str)] = &[("Hopper-v4", "random")];
 
 fn mean_sd(xs: &[f64]) -> (f64, f64) {
@@ -128,4 +129,52 @@ fn walkers_match_mujoco_episode_statistics() {
         "cells differ from MuJoCo at the 1% level:\n{}",
         failures.join("\n")
     );
+}
+
+/// Hopper's random-policy cell replayed with MuJoCo's own inputs (reset states and NumPy's
+/// actions, recorded with MuJoCo 4.0.1): every episode ends at the same step with the same
+/// return as in mujoco-stats.json.
+#[test]
+fn hopper_random_episodes_replay_mujoco_exactly() {
+    let data: Value =
+        serde_json::from_str(include_str!("data/walkers/hopper_random_inputs.json")).unwrap();
+    let vec_of = |v: &Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let mut env = Walker::new(WalkerKind::Hopper, Some(1000));
+    let episodes = data["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 100);
+    for ep in episodes {
+        env.reset(Some(0));
+        let state: Vec<f64> = vec_of(&ep["qpos0"])
+            .into_iter()
+            .chain(vec_of(&ep["qvel0"]))
+            .collect();
+        env.set_state(&state).unwrap();
+        let actions = ep["actions"].as_array().unwrap();
+        let (mut ret, mut len) = (0.0, 0);
+        for a in actions {
+            let s = env.step(&Action::F64(vec_of(a))).unwrap();
+            ret += s.reward;
+            len += 1;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        let seed = &ep["seed"];
+        assert_eq!(
+            len,
+            ep["length"].as_u64().unwrap() as usize,
+            "seed {seed}: length"
+        );
+        let theirs = ep["return"].as_f64().unwrap();
+        assert!(
+            (ret - theirs).abs() < 1e-6,
+            "seed {seed}: return {ret} vs MuJoCo {theirs}"
+        );
+    }
 }
