@@ -104,10 +104,14 @@ fn main() {
             report(&s, json!({}));
         }
     }
-    // end to end: SAC on Pendulum after warm-up, one update per env step (the preset's loop:
+    // end to end: SAC on Pendulum and the hopper after warm-up, one update per env step (the preset's loop:
     // act, env step, replay push, sample, update), 256-256 networks and the 128-128 preset
-    for hidden in [vec![256, 256], vec![128, 128]] {
-        let spec = envs::EnvSpec::parse("pendulum").unwrap();
+    for (env, hidden) in [
+        ("pendulum", vec![256, 256]),
+        ("pendulum", vec![128, 128]),
+        ("hopper", vec![256, 256]),
+    ] {
+        let spec = envs::EnvSpec::parse(env).unwrap();
         let cfg = rl::trainer::OffPolicyConfig {
             total_steps: 1_000_000,
             learning_starts: 1_000,
@@ -124,14 +128,14 @@ fn main() {
         let mut trainer = rl::trainer::Trainer::new(&spec, agent, &cfg).unwrap();
         trainer.run_until(1_000, &mut |_, _| Ok(())).unwrap();
         let mut at = 1_000;
-        let name = format!("sac_e2e_pendulum_{}x{}_per_env_step", hidden[0], hidden[1]);
+        let name = format!("sac_e2e_{env}_{}x{}_per_env_step", hidden[0], hidden[1]);
         let s = bench(&name, repeats, 0.3, || {
             at += 1;
             trainer.run_until(at, &mut |_, _| Ok(())).unwrap();
         });
         report(
             &s,
-            json!({"env": "pendulum", "hidden": hidden, "env_steps_per_second": 1e6 / s.median_us}),
+            json!({"env": env, "hidden": hidden, "env_steps_per_second": 1e6 / s.median_us}),
         );
     }
     let _ = Tensor::<f32>::zeros([1]);
