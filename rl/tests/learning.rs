@@ -96,3 +96,25 @@ fn the_default_job_is_sac_learning_pendulum() {
     let fin = f(&s, "final_eval_mean");
     assert!(fin >= -200.0, "final evaluation {fin} < -200: {s}");
 }
+
+/// SAC (the preset: CleanRL defaults, 256-256, learning starts 5k) on the planar hopper,
+/// 20k steps. Seeds 1–4 reached a final evaluation of 430, 261, 457, 243; the zero-action
+/// policy scores ~150 and a random one ~18, so 200 is an honest bar for "it learns to hop".
+/// The long run (`delayrl train --algo sac --env hopper --steps 300000 --seed 1`, ~30 min of
+/// one core) evaluated 1,005 at 40k steps and 1,219 at 60k (the issue's ≥ 1,000 within 300k).
+#[test]
+fn sac_learns_to_hop_in_20k_steps() {
+    let out = run_dir("sac_hopper").join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+        .args([
+            "train", "--algo", "sac", "--env", "hopper", "--steps", "20000", "--seed", "1",
+        ])
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    let fin = f(&s, "final_eval_mean");
+    assert!(fin >= 200.0, "final evaluation {fin} < 200: {s}");
+}
