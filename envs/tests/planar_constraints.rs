@@ -4,30 +4,13 @@
 //! Rows are matched as a multiset: MuJoCo's contact tangent is −x, so its first two pyramid
 //! edges are ours swapped.
 
-use envs::planar::{Model, robots};
+mod common;
+
+use common::{ROBOTS, robot, vec_of};
 use serde_json::Value;
 
 fn data() -> Value {
     serde_json::from_str(include_str!("data/walkers/constraints.json")).unwrap()
-}
-
-fn robot(name: &str) -> Model {
-    match name {
-        "hopper" => robots::hopper(),
-        "walker2d" => robots::walker2d(),
-        "half_cheetah" => robots::half_cheetah(),
-        _ => unreachable!(),
-    }
-}
-
-const ROBOTS: [&str; 3] = ["hopper", "walker2d", "half_cheetah"];
-
-fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
 }
 
 fn close(what: &str, ours: f64, theirs: f64, tol: f64) {

@@ -3,31 +3,14 @@
 //! unconstrained acceleration and the energies, all to ≤ 1e-10; plus invariants (M symmetric
 //! positive definite and equal to the finite-difference Hessian of the kinetic energy).
 
-use envs::planar::{Model, robots};
+mod common;
+
+use common::{ROBOTS, robot, vec_of};
 use serde_json::Value;
 
 fn fixtures() -> Value {
     let text = include_str!("data/walkers/random_states.json");
     serde_json::from_str(text).unwrap()
-}
-
-fn robot(name: &str) -> Model {
-    match name {
-        "hopper" => robots::hopper(),
-        "walker2d" => robots::walker2d(),
-        "half_cheetah" => robots::half_cheetah(),
-        _ => unreachable!(),
-    }
-}
-
-const ROBOTS: [&str; 3] = ["hopper", "walker2d", "half_cheetah"];
-
-fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
 }
 
 /// max |ours − theirs| / max(1, |theirs|) over the elements.

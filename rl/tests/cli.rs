@@ -1,18 +1,7 @@
 //! The `delayrl` binary as a user runs it.
 
-use std::process::Command;
-
-fn delayrl(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_delayrl"))
-        .args(args)
-        .output()
-        .expect("run delayrl");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+mod common;
+use common::delayrl;
 
 fn data(p: &str) -> String {
     format!("{}/../envs/tests/data/{p}", env!("CARGO_MANIFEST_DIR"))

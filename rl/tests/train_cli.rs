@@ -2,19 +2,9 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn delayrl(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_delayrl"))
-        .args(args)
-        .output()
-        .expect("run delayrl");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+mod common;
+use common::delayrl;
 
 /// A fresh scratch folder per test (tests run in parallel).
 fn scratch(name: &str) -> PathBuf {
