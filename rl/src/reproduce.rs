@@ -19,7 +19,8 @@ use serde::Deserialize;
 
 use crate::RlError;
 use crate::rollout::{FixedPolicy, run_fixed_policy};
-use crate::run::{OutMode, Progress, RunConfig, execute};
+use crate::run::{OutMode, Progress, RunConfig, check_out_dir, execute, prepare_out_dir};
+use crate::trainer::Evaluation;
 use crate::trainer::PerConfig;
 
 /// The thesis's printed (mean, std, min, max) of a row, with the table it comes from.
@@ -122,14 +123,10 @@ fn models() -> Vec<Model> {
 /// The env of every thesis experiment.
 pub const IB_THESIS_ENV: &str = "ib:setpoint=100,actions=discrete";
 
-/// (mean, population std, min, max).
-fn stats(xs: &[f64]) -> [f64; 4] {
-    let n = xs.len() as f64;
-    let mean = xs.iter().sum::<f64>() / n;
-    let std = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let min = xs.iter().copied().fold(f64::INFINITY, f64::min);
-    let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    [mean, std, min, max]
+/// (mean, population std, min, max), as the thesis tabulates them.
+fn stats(returns: Vec<f64>) -> [f64; 4] {
+    let e = Evaluation::of(0, returns);
+    [e.mean, e.std, e.min, e.max]
 }
 
 fn training_returns(run: &Path) -> Result<Vec<f64>, RlError> {
@@ -169,22 +166,8 @@ pub fn ib_thesis(
         cfg.validate()?;
         configs.push((m, cfg));
     }
-    if mode == OutMode::Fresh
-        && out.is_dir()
-        && std::fs::read_dir(out)
-            .map_err(|e| RlError::io(out, e))?
-            .next()
-            .is_some()
-    {
-        return Err(RlError::config(format!(
-            "--out {}: folder is not empty (use --force to replace it)",
-            out.display()
-        )));
-    }
-    if mode == OutMode::Force && out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| RlError::io(out, e))?;
-    }
-    std::fs::create_dir_all(out).map_err(|e| RlError::io(out, e))?;
+    check_out_dir(out, mode, false)?;
+    prepare_out_dir(out, mode)?;
 
     let header = "| Model | Setpoint | Mean | Std. Dev | Min | Max | greedy eval (ours) | thesis Mean | thesis Std. Dev | thesis Min | thesis Max | thesis table |\n\
                   |---|---|---|---|---|---|---|---|---|---|---|---|\n";
@@ -228,7 +211,7 @@ pub fn ib_thesis(
             table,
             "| {} | 100 | {} | {:.2} | {} | {} |",
             m.name,
-            fmt(stats(&returns)),
+            fmt(stats(returns)),
             summary.final_eval_mean / 100.0,
             fmt(m.thesis.stats),
             m.thesis.table

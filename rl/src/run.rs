@@ -434,8 +434,9 @@ struct RunProgress {
     wall_seconds: f64,
 }
 
-/// Checks `out` against `mode` without touching anything.
-fn check_out_dir(out: &Path, mode: OutMode) -> Result<(), RlError> {
+/// Checks `out` against `mode` without touching anything; `resumable` names --resume in the
+/// hint (`reproduce` has none).
+pub(crate) fn check_out_dir(out: &Path, mode: OutMode, resumable: bool) -> Result<(), RlError> {
     let non_empty = out.is_dir()
         && fs::read_dir(out)
             .map_err(|e| RlError::io(out, e))?
@@ -449,8 +450,13 @@ fn check_out_dir(out: &Path, mode: OutMode) -> Result<(), RlError> {
     }
     match mode {
         OutMode::Fresh if non_empty => Err(RlError::config(format!(
-            "--out {}: folder is not empty (use --resume to continue the run in it, --force to replace it)",
-            out.display()
+            "--out {}: folder is not empty ({}--force to replace it)",
+            out.display(),
+            if resumable {
+                "use --resume to continue the run in it, "
+            } else {
+                "use "
+            }
         ))),
         OutMode::Resume if crate::checkpoint::resolve(&out.join("checkpoint")).is_none() => {
             Err(RlError::config(format!(
@@ -460,6 +466,14 @@ fn check_out_dir(out: &Path, mode: OutMode) -> Result<(), RlError> {
         }
         _ => Ok(()),
     }
+}
+
+/// Empties `out` under `OutMode::Force` and makes sure it exists (after `check_out_dir`).
+pub(crate) fn prepare_out_dir(out: &Path, mode: OutMode) -> Result<(), RlError> {
+    if mode == OutMode::Force && out.exists() {
+        fs::remove_dir_all(out).map_err(|e| RlError::io(out, e))?;
+    }
+    fs::create_dir_all(out).map_err(|e| RlError::io(out, e))
 }
 
 /// The config of the run saved in `out` (for `--resume`).
@@ -484,7 +498,7 @@ pub fn execute(
 ) -> Result<Summary, RlError> {
     // 1. everything that can fail on bad input, before a single write
     cfg.validate()?;
-    check_out_dir(out, mode)?;
+    check_out_dir(out, mode, true)?;
     let spec = EnvSpec::parse(&cfg.env)?;
     let mut trainer = Trainer::new(&spec, cfg.build_agent()?, &cfg.trainer)?;
     let files = RunFiles {
@@ -514,10 +528,7 @@ pub fn execute(
         }
     }
     // 2. the folder
-    if mode == OutMode::Force && out.exists() {
-        fs::remove_dir_all(out).map_err(|e| RlError::io(out, e))?;
-    }
-    fs::create_dir_all(out).map_err(|e| RlError::io(out, e))?;
+    prepare_out_dir(out, mode)?;
     nn::write_atomic(&files.path("config.toml"), cfg.to_toml().as_bytes())?;
     let mut metrics = {
         let mut text = String::new();

@@ -75,7 +75,7 @@ impl Model {
         let mut jac = vec![[0.0; 2]; self.nv()];
         jac[0] = [1.0, 0.0];
         jac[1] = [0.0, 1.0];
-        for k in self.chain(b) {
+        for k in self.ancestors(b) {
             let body = &self.bodies[k];
             let lever = perp(sub(r, kin.pivot[k]));
             jac[body.dof] = [body.sign * lever[0], body.sign * lever[1]];
@@ -86,7 +86,7 @@ impl Model {
     /// The 1 × nv angular Jacobian of body `b`: dΘ_b/dq (constant in the plane).
     pub fn angular_jacobian(&self, b: usize) -> Vec<f64> {
         let mut jac = vec![0.0; self.nv()];
-        for k in self.chain(b) {
+        for k in self.ancestors(b) {
             jac[self.bodies[k].dof] = self.bodies[k].sign;
         }
         jac
@@ -120,22 +120,23 @@ impl Model {
     pub fn bias(&self, q: &[f64], v: &[f64]) -> Vec<f64> {
         let nv = self.nv();
         let kin = self.kinematics(q);
-        let omega: Vec<f64> = (0..self.bodies.len())
-            .map(|b| {
-                let jt = self.angular_jacobian(b);
-                jt.iter().zip(v).map(|(j, v)| j * v).sum()
-            })
-            .collect();
+        // body rates Ω_b = Ω_parent + s_b v_dof(b) (parents come first)
+        let mut omega = vec![0.0; self.bodies.len()];
+        for (b, body) in self.bodies.iter().enumerate() {
+            omega[b] = body.parent.map_or(0.0, |p| omega[p]) + body.sign * v[body.dof];
+        }
         let mut c = vec![0.0; nv];
         for (b, body) in self.bodies.iter().enumerate() {
-            let chain = self.chain(b);
+            // walk up from c_b: the segment of body k runs from its pivot to the next point
+            // down the chain (its child's pivot, or c_b for b itself)
             let mut acc = [0.0, self.gravity];
-            for (i, &k) in chain.iter().enumerate() {
-                let next = chain.get(i + 1).map_or(kin.com[b], |&n| kin.pivot[n]);
+            let mut next = kin.com[b];
+            for k in self.ancestors(b) {
                 let seg = sub(next, kin.pivot[k]);
                 let w2 = omega[k] * omega[k];
                 acc[0] -= w2 * seg[0];
                 acc[1] -= w2 * seg[1];
+                next = kin.pivot[k];
             }
             let jc = self.point_jacobian(&kin, b, kin.com[b]);
             for (ck, col) in c.iter_mut().zip(&jc) {

@@ -106,15 +106,9 @@ impl Model {
     pub fn nu(&self) -> usize {
         self.actuators.len()
     }
-    /// The bodies on the chain from the base to `b`, base first, `b` last.
-    pub fn chain(&self, b: usize) -> Vec<usize> {
-        let mut chain = vec![b];
-        let mut k = b;
-        while let Some(p) = self.bodies[k].parent {
-            chain.push(p);
-            k = p;
-        }
-        chain.reverse();
-        chain
+    /// `b` and its ancestors up to the base: `b` first, the base last (no allocation; the
+    /// dynamics walk it in their inner loops).
+    pub fn ancestors(&self, b: usize) -> impl Iterator<Item = usize> + '_ {
+        std::iter::successors(Some(b), move |&k| self.bodies[k].parent)
     }
 }
