@@ -23,6 +23,20 @@ pub enum Space {
 }
 
 impl Space {
+    /// A box of `dim` reals without bounds.
+    pub fn unbounded(dim: usize) -> Space {
+        Space::Box {
+            low: vec![f64::NEG_INFINITY; dim],
+            high: vec![f64::INFINITY; dim],
+        }
+    }
+    /// A box of `dim` reals in [−bound, bound].
+    pub fn symmetric(bound: f64, dim: usize) -> Space {
+        Space::Box {
+            low: vec![-bound; dim],
+            high: vec![bound; dim],
+        }
+    }
     /// Number of dimensions of a box; `1` for a discrete space.
     pub fn dim(&self) -> usize {
         match self {

@@ -5,6 +5,7 @@
 pub mod acrobot;
 pub mod check;
 pub mod classic;
+pub mod compass_gait;
 pub mod core;
 pub mod delay;
 pub mod industrial_benchmark;
@@ -18,6 +19,9 @@ pub mod walkers;
 pub use acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 pub use classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 pub use classic::pendulum::{Pendulum, PendulumConfig};
+pub use compass_gait::{
+    CompassGait, CompassGaitConfig, CompassGaitParams, CompassGaitReturnMap, ReturnMapConfig,
+};
 pub use core::{Action, Env, EnvError, Space, Step};
 pub use delay::{
     AgentView, DelayConfig, DelayedEnv, DelayedStep, HindsightTransition, StartPolicy,

@@ -6,6 +6,7 @@
 use crate::acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
 use crate::classic::pendulum::{Pendulum, PendulumConfig};
+use crate::compass_gait::{CompassGait, CompassGaitConfig, CompassGaitReturnMap, ReturnMapConfig};
 use crate::core::Action;
 use crate::core::{Env, EnvError};
 use crate::delay::{
@@ -108,6 +109,31 @@ pub fn catalogue() -> Vec<EnvInfo> {
             name: "halfcheetah",
             summary: "HalfCheetah-v4 on the planar simulator: run forward, 6 torques, 1000 steps, never terminates",
             options: vec![opt("max_steps", "1000", "time limit")],
+        },
+        EnvInfo {
+            name: "compass-gait",
+            summary: "compass-gait walker on a slope (closed form): hip torque in [−5, 5] (clipped) every 10 ms, 1000 steps",
+            options: vec![
+                opt("slope_deg", "3", "slope angle in degrees"),
+                opt("max_steps", "1000", "time limit"),
+            ],
+        },
+        EnvInfo {
+            name: "compass-gait-map",
+            summary: "compass gait's return map (Tedrake-style): one step per footstep, torque in [−2, 2] held for the step, 100 steps",
+            options: vec![
+                opt(
+                    "slope_deg",
+                    "3",
+                    "nominal slope in degrees (its passive gait is the target)",
+                ),
+                opt(
+                    "slope_noise_deg",
+                    "1",
+                    "each step's slope is nominal ± U(value)",
+                ),
+                opt("max_steps", "100", "time limit"),
+            ],
         },
         EnvInfo {
             name: "ib",
@@ -338,6 +364,17 @@ impl EnvSpec {
             "hopper" => Box::new(Walker::new(WalkerKind::Hopper, limit(1000)?)),
             "walker2d" => Box::new(Walker::new(WalkerKind::Walker2d, limit(1000)?)),
             "halfcheetah" => Box::new(Walker::new(WalkerKind::HalfCheetah, limit(1000)?)),
+            "compass-gait" => Box::new(CompassGait::new(CompassGaitConfig {
+                slope: self.get("slope_deg", 3.0f64)?.to_radians(),
+                max_episode_steps: limit(1000)?,
+                ..CompassGaitConfig::default()
+            })?),
+            "compass-gait-map" => Box::new(CompassGaitReturnMap::new(ReturnMapConfig {
+                slope: self.get("slope_deg", 3.0f64)?.to_radians(),
+                slope_noise: self.get("slope_noise_deg", 1.0f64)?.to_radians(),
+                max_episode_steps: limit(100)?,
+                ..ReturnMapConfig::default()
+            })?),
             "ib" => {
                 let actions = match self.get("actions", "continuous".to_string())?.as_str() {
                     "continuous" => IbActions::Continuous,
