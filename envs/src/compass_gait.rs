@@ -23,6 +23,7 @@ use rand::{RngExt, SeedableRng};
 use crate::core::{
     Action, Env, EnvError, EpisodeClock, Space, Step, check_continuous, check_state,
 };
+use crate::render::{Figure, Limb, Part};
 
 /// Physical parameters (§12.2's classic walker by default).
 #[derive(Clone, Debug, PartialEq)]
@@ -584,8 +585,8 @@ pub struct CompassGait {
     cfg: CompassGaitConfig,
     passive: GaitState,
     swing: Swing,
-    /// World x of the stance foot (m), to measure the hip's progress.
-    stance_foot_x: f64,
+    /// World (x, z) of the stance foot (m), to measure the hip's progress and to draw.
+    stance_foot: [f64; 2],
     last_section: Option<[f64; 3]>,
     heel_strikes: usize,
     rng: Xoshiro256PlusPlus,
@@ -611,7 +612,7 @@ impl CompassGait {
             cfg,
             passive,
             swing: Swing::new(passive),
-            stance_foot_x: 0.0,
+            stance_foot: [0.0; 2],
             last_section: None,
             heel_strikes: 0,
             rng: Xoshiro256PlusPlus::seed_from_u64(0),
@@ -636,7 +637,7 @@ impl CompassGait {
     }
 
     fn hip_x(&self) -> f64 {
-        self.stance_foot_x + self.cfg.params.hip_from_stance_foot(&self.swing.state)[0]
+        self.stance_foot[0] + self.cfg.params.hip_from_stance_foot(&self.swing.state)[0]
     }
 
     fn observe(&self) -> Vec<f32> {
@@ -647,6 +648,42 @@ impl CompassGait {
 impl Env for CompassGait {
     fn name(&self) -> &str {
         NAME
+    }
+    /// The two legs and the hip mass; the slope through the first stance foot.
+    fn figure(&self) -> Option<Figure> {
+        let params = &self.cfg.params;
+        let foot = self.stance_foot;
+        let [hx, hz] = params.hip_from_stance_foot(&self.swing.state);
+        let hip = [foot[0] + hx, foot[1] + hz];
+        let [dx, dz] = params.foot_to_foot(&self.swing.state);
+        let swing_foot = [foot[0] + dx, foot[1] + dz];
+        let leg = |a, b, part| Limb {
+            a,
+            b,
+            radius: 0.015,
+            part,
+        };
+        // which leg is the stance leg alternates: colour by the physical leg
+        let (stance_part, swing_part) = if self.heel_strikes.is_multiple_of(2) {
+            (Part::Right, Part::Left)
+        } else {
+            (Part::Left, Part::Right)
+        };
+        Some(Figure {
+            limbs: vec![
+                leg(foot, hip, stance_part),
+                leg(hip, swing_foot, swing_part),
+                Limb {
+                    a: hip,
+                    b: hip,
+                    radius: 0.05,
+                    part: Part::Trunk,
+                },
+            ],
+            ground_point: [0.0, 0.0],
+            ground_slope: self.cfg.slope,
+            seconds_per_step: Some(CONTROL_PERIOD),
+        })
     }
     fn observation_space(&self) -> Space {
         Space::unbounded(4)
@@ -664,7 +701,7 @@ impl Env for CompassGait {
             *v += self.rng.random_range(-noise..noise);
         }
         self.swing = Swing::new(state);
-        self.stance_foot_x = 0.0;
+        self.stance_foot = [0.0; 2];
         self.last_section = None;
         self.heel_strikes = 0;
         self.clock.reset();
@@ -690,7 +727,8 @@ impl Env for CompassGait {
                 SwingEnd::Elapsed => break,
                 SwingEnd::HeelStrike { after } => {
                     let pre = self.swing.state;
-                    self.stance_foot_x += params.foot_to_foot(&pre)[0];
+                    let [dx, dz] = params.foot_to_foot(&pre);
+                    self.stance_foot = [self.stance_foot[0] + dx, self.stance_foot[1] + dz];
                     let post = params.impact(&pre);
                     self.last_section = Some(section(&post));
                     self.heel_strikes += 1;
@@ -741,7 +779,7 @@ impl Env for CompassGait {
             time: state[4],
             armed: state[5] == 1.0,
         };
-        self.stance_foot_x = 0.0;
+        self.stance_foot = [0.0; 2];
         self.last_section = None;
         self.heel_strikes = 0;
         self.clock.reset();

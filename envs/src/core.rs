@@ -158,6 +158,11 @@ pub trait Env: Send {
     fn set_state(&mut self, state: &[f64]) -> Result<(), EnvError>;
     /// The registered time limit, if any.
     fn max_episode_steps(&self) -> Option<usize>;
+    /// The scene at the current state, for drawing (`delayrl render`); `None` if the env has
+    /// no picture.
+    fn figure(&self) -> Option<crate::render::Figure> {
+        None
+    }
     /// The action that does nothing, if the env has one (zero torque). Used by the delay
     /// layer's no-op warm-up; defaults to zeros for a box and none for a discrete space.
     fn noop_action(&self) -> Option<Action> {

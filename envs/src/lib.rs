@@ -13,6 +13,7 @@ pub mod lqr;
 pub mod math;
 pub mod planar;
 pub mod registry;
+pub mod render;
 pub mod vec_env;
 pub mod walkers;
 
@@ -31,4 +32,5 @@ pub use delay::{RandomDelayConfig, RandomDelayEnv, RandomDelayStep};
 pub use industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 pub use lqr::{Lqr, LqrConfig, LqrSolution};
 pub use registry::{EnvSpec, catalogue};
+pub use render::{Figure, Limb, Part};
 pub use vec_env::{VecEnv, VecStep};

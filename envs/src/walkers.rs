@@ -135,6 +135,9 @@ impl Env for Walker {
     fn name(&self) -> &str {
         self.kind.gym_name()
     }
+    fn figure(&self) -> Option<crate::render::Figure> {
+        Some(self.model.figure(&self.q))
+    }
     fn observation_space(&self) -> Space {
         let n = 2 * self.model.nv() - 1;
         Space::Box {

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod dqn;
 pub mod error;
 pub mod plot;
+pub mod render;
 pub mod reproduce;
 pub mod rollout;
 pub mod run;

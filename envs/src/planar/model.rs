@@ -112,3 +112,43 @@ impl Model {
         std::iter::successors(Some(b), move |&k| self.bodies[k].parent)
     }
 }
+
+impl Model {
+    /// The capsules at configuration `q`, for drawing: the base's as the trunk, the first
+    /// chain hanging from the base as the right (or only, or back) leg, the second as the left
+    /// (or front) one.
+    pub fn figure(&self, q: &[f64]) -> crate::render::Figure {
+        use crate::render::{Figure, Limb, Part};
+        let kin = self.kinematics(q);
+        let base_children: Vec<usize> = (0..self.bodies.len())
+            .filter(|&b| self.bodies[b].parent == Some(0))
+            .collect();
+        let part = |b: usize| {
+            // the base's child this body hangs from
+            match self
+                .ancestors(b)
+                .find(|&a| self.bodies[a].parent == Some(0))
+            {
+                None => Part::Trunk,
+                Some(c) if base_children.iter().position(|&x| x == c) == Some(0) => Part::Right,
+                Some(_) => Part::Left,
+            }
+        };
+        let limbs = self
+            .capsules
+            .iter()
+            .map(|c| Limb {
+                a: self.point(&kin.theta, &kin.pivot, c.body, c.a),
+                b: self.point(&kin.theta, &kin.pivot, c.body, c.b),
+                radius: c.radius,
+                part: part(c.body),
+            })
+            .collect();
+        Figure {
+            limbs,
+            ground_point: [0.0, 0.0],
+            ground_slope: 0.0,
+            seconds_per_step: Some(self.timestep * self.frame_skip as f64),
+        }
+    }
+}

@@ -72,6 +72,32 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Draw one episode as an SVG: a strip of frames, or an animation with --animate.
+    Render {
+        /// Environment spec (default: the checkpoint's run env).
+        #[arg(long, required_unless_present = "checkpoint")]
+        env: Option<String>,
+        /// A run folder of `delayrl train` (or its checkpoint/): its agent acts, greedily.
+        #[arg(long, conflicts_with = "policy")]
+        checkpoint: Option<PathBuf>,
+        /// Without --checkpoint: who acts.
+        #[arg(long, value_enum)]
+        policy: Option<PolicyArg>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Cut the episode after this many steps.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: Option<u64>,
+        /// Frames in the strip.
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(1..=60))]
+        frames: u64,
+        /// Every step, animated (opens and plays in a web browser).
+        #[arg(long)]
+        animate: bool,
+        /// The SVG file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Replay reference files (Gymnasium's recorded data) and report deviations.
     CheckEnv {
         #[arg(long, value_parser = ["acrobot", "acrobot-nips", "cartpole", "pendulum", "ib"])]
@@ -326,6 +352,22 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Command::Render {
+            env,
+            checkpoint,
+            policy,
+            seed,
+            steps,
+            frames,
+            animate,
+            out,
+        } => match render(env, checkpoint, policy, seed, steps, frames, animate, &out) {
+            Ok(msg) => {
+                println!("{msg}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Rollout {
             env,
             policy,
@@ -402,4 +444,82 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// `delayrl render`: validates everything, renders, then writes the SVG atomically.
+#[allow(clippy::too_many_arguments)]
+fn render(
+    env: Option<String>,
+    checkpoint: Option<PathBuf>,
+    policy: Option<PolicyArg>,
+    seed: u64,
+    steps: Option<u64>,
+    frames: u64,
+    animate: bool,
+    out: &std::path::Path,
+) -> Result<String, RlError> {
+    use rl::render::{RenderOptions, RenderPolicy, load_agent, render_episode};
+    if out.extension().is_none_or(|e| e != "svg") {
+        return Err(RlError::config(format!(
+            "--out {}: the drawing is an SVG; name the file *.svg",
+            out.display()
+        )));
+    }
+    let (spec, policy, source) = match checkpoint {
+        Some(dir) => {
+            let (cfg, agent) = load_agent(&dir)?;
+            let run_spec = EnvSpec::parse(&cfg.env)?;
+            let spec = match env {
+                None => run_spec,
+                Some(e) => {
+                    let spec = EnvSpec::parse(&e)?;
+                    let dims =
+                        |s: &EnvSpec| rl::trainer::agent_dims(s).map(|(n, space, _)| (n, space));
+                    if spec.name != run_spec.name || dims(&spec)? != dims(&run_spec)? {
+                        return Err(RlError::config(format!(
+                            "--env {e}: the checkpoint's agent was trained on {} (its observations and actions differ)",
+                            cfg.env
+                        )));
+                    }
+                    spec
+                }
+            };
+            (
+                spec,
+                RenderPolicy::Agent(agent),
+                format!("{} agent from {}", cfg.algo, dir.display()),
+            )
+        }
+        None => {
+            let spec = EnvSpec::parse(env.as_deref().expect("clap requires --env"))?;
+            match policy.unwrap_or(PolicyArg::Zero) {
+                PolicyArg::Zero => (spec, RenderPolicy::Zero, "zero policy".to_string()),
+                PolicyArg::Random => (spec, RenderPolicy::Random, "random policy".to_string()),
+            }
+        }
+    };
+    let opts = RenderOptions {
+        seed,
+        max_steps: steps.map(|s| s as usize),
+        frames: frames as usize,
+        animate,
+    };
+    let rendered = render_episode(&spec, policy, &opts)?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| RlError::io(parent, e))?;
+    }
+    nn::write_atomic(out, rendered.svg.as_bytes())?;
+    Ok(format!(
+        "{} ({source}, seed {seed}): {} steps, return {:.1}{}, moved {:.2} m -> {}",
+        rendered.env,
+        rendered.steps,
+        rendered.episode_return,
+        if rendered.terminated {
+            " (terminated)"
+        } else {
+            ""
+        },
+        rendered.distance,
+        out.display()
+    ))
 }
