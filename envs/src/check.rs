@@ -376,3 +376,231 @@ pub fn check_file(name: &str, path: &std::path::Path) -> Result<CheckReport, Str
     }
     check_rows(name, &rows)
 }
+
+/// One part of a walker-fixture replay.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SectionCheck {
+    pub section: String,
+    /// Values or steps compared.
+    pub items: usize,
+    /// Largest deviation, max |ours − MuJoCo| / max(1, |MuJoCo|).
+    pub max_dev: f64,
+    pub tolerance: f64,
+}
+
+impl SectionCheck {
+    pub fn passed(&self) -> bool {
+        self.max_dev <= self.tolerance
+    }
+}
+
+fn relative_dev(ours: &[f64], theirs: &[f64]) -> f64 {
+    if ours.len() != theirs.len() {
+        return f64::INFINITY;
+    }
+    ours.iter()
+        .zip(theirs)
+        .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+        .fold(0.0, f64::max)
+}
+
+/// The fixtures' control law: zero, or u_j = 0.5·sin(0.1·k·(j + 1) + j) at control step k.
+fn fixture_ctrl(sinusoidal: bool, k: usize, nu: usize) -> Vec<f64> {
+    (0..nu)
+        .map(|j| {
+            if sinusoidal {
+                0.5 * (0.1 * k as f64 * (j as f64 + 1.0) + j as f64).sin()
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Replays MuJoCo's walker fixtures (`walkers/mujoco-dynamics-fixtures.json`, or the parts of
+/// it copied into `envs/tests/data/walkers/`) for `env` (`hopper`, `walker2d`, `halfcheetah`):
+/// every section the file has, with walkers.md's tolerances — kinematics, mass matrix, forces
+/// and energies at the random states (1e-10); contact-free trajectories with Euler and RK4
+/// (1e-9); one control step with contacts from MuJoCo's own state (1e-7); free-running contact
+/// rollouts for 100 control steps (1e-6; Hopper's sinusoidal one folds onto itself, which the
+/// simulator does not model, and is left out).
+pub fn check_walker_fixtures(env: &str, file: &Value) -> Result<Vec<SectionCheck>, String> {
+    use crate::planar::{Integrator, robots};
+    let (key, model) = match env {
+        "hopper" => ("hopper", robots::hopper()),
+        "walker2d" => ("walker2d", robots::walker2d()),
+        "halfcheetah" => ("half_cheetah", robots::half_cheetah()),
+        _ => return Err(format!("no walker fixtures for `{env}`")),
+    };
+    let entry = &file["models"][key];
+    if entry.is_null() {
+        return Err(format!(
+            "the file has no `models.{key}` entry (is it a walker fixture file?)"
+        ));
+    }
+    // the full fixture file nests each section under its name; the copies hold one section
+    let section = |name: &str, marker: &str| -> Option<&Value> {
+        if !entry[name].is_null() {
+            Some(&entry[name])
+        } else if !entry[marker].is_null() {
+            Some(entry)
+        } else {
+            None
+        }
+    };
+    let num = |v: &Value| f64s(v);
+    let flat = |v: &Value| -> Result<Vec<f64>, String> {
+        let mut out = Vec::new();
+        for row in v.as_array().ok_or("expected an array")? {
+            out.extend(f64s(row)?);
+        }
+        Ok(out)
+    };
+    let mut report = Vec::new();
+    if let Some(states) = entry["random_states"].as_array() {
+        let (mut items, mut worst) = (0, 0.0f64);
+        for s in states {
+            let (q, v, u) = (num(&s["qpos"])?, num(&s["qvel"])?, num(&s["ctrl"])?);
+            let kin = model.kinematics(&q);
+            let (kinetic, potential) = model.energies(&q, &v);
+            let pairs = [
+                (kin.com.concat(), flat(&s["body_com_xz"])?),
+                (model.mass_matrix(&q), flat(&s["mass_matrix"])?),
+                (model.bias(&q, &v), num(&s["qfrc_bias"])?),
+                (model.passive(&q, &v), num(&s["qfrc_passive"])?),
+                (model.actuator_force(&u), num(&s["qfrc_actuator"])?),
+                (
+                    model.unconstrained_acceleration(&q, &v, &u),
+                    num(&s["qacc_unconstrained"])?,
+                ),
+                (
+                    vec![kinetic, potential],
+                    vec![
+                        s["kinetic_energy"].as_f64().ok_or("kinetic_energy")?,
+                        s["potential_energy"].as_f64().ok_or("potential_energy")?,
+                    ],
+                ),
+            ];
+            for (ours, theirs) in pairs {
+                items += theirs.len();
+                worst = worst.max(relative_dev(&ours, &theirs));
+            }
+        }
+        report.push(SectionCheck {
+            section: format!(
+                "random states ({}): COM, M, forces, q̈, energies",
+                states.len()
+            ),
+            items,
+            max_dev: worst,
+            tolerance: 1e-10,
+        });
+    }
+    if let Some(ff) = section("free_flight", "euler") {
+        for (name, integrator) in [("euler", Integrator::Euler), ("rk4", Integrator::Rk4)] {
+            let (mut q, mut v) = (num(&ff["initial_qpos"])?, num(&ff["initial_qvel"])?);
+            let qs = ff[name]["qpos_after_each_sim_step"]
+                .as_array()
+                .ok_or("free_flight qpos")?;
+            let vs = ff[name]["qvel_after_each_sim_step"]
+                .as_array()
+                .ok_or("free_flight qvel")?;
+            let mut worst = 0.0f64;
+            for (step, (theirs_q, theirs_v)) in qs.iter().zip(vs).enumerate() {
+                let ctrl = fixture_ctrl(true, step / model.frame_skip, model.nu());
+                model.step_free(&mut q, &mut v, &ctrl, integrator);
+                worst = worst
+                    .max(relative_dev(&q, &num(theirs_q)?))
+                    .max(relative_dev(&v, &num(theirs_v)?));
+            }
+            report.push(SectionCheck {
+                section: format!("free flight, {name}: {} simulation steps", qs.len()),
+                items: qs.len(),
+                max_dev: worst,
+                tolerance: 1e-9,
+            });
+        }
+    }
+    if let Some(rollouts) = section("contact_rollouts", "zero") {
+        let inv = model.inverse_weights();
+        let (q0, v0) = (
+            num(&rollouts["initial_qpos"])?,
+            num(&rollouts["initial_qvel"])?,
+        );
+        for kind in ["zero", "sin"] {
+            let r = &rollouts[kind];
+            let qs = r["qpos_after_each_control_step"]
+                .as_array()
+                .ok_or("rollout qpos")?;
+            let vs = r["qvel_after_each_control_step"]
+                .as_array()
+                .ok_or("rollout qvel")?;
+            let self_contact = r["self_contact_during_control_step"].as_array();
+            let touching = |k: usize| {
+                self_contact.and_then(|s| s.get(k)).and_then(Value::as_bool) == Some(true)
+            };
+            let (mut checked, mut worst) = (0, 0.0f64);
+            for k in 0..qs.len() {
+                if touching(k) {
+                    continue;
+                }
+                let (mut q, mut v) = if k == 0 {
+                    (q0.clone(), v0.clone())
+                } else {
+                    (num(&qs[k - 1])?, num(&vs[k - 1])?)
+                };
+                model.control_step(
+                    &mut q,
+                    &mut v,
+                    &fixture_ctrl(kind == "sin", k, model.nu()),
+                    &inv,
+                );
+                worst = worst
+                    .max(relative_dev(&q, &num(&qs[k])?))
+                    .max(relative_dev(&v, &num(&vs[k])?));
+                checked += 1;
+            }
+            report.push(SectionCheck {
+                section: format!("contacts, {kind} control: one control step from MuJoCo's state ({checked} steps without self-contact)"),
+                items: checked,
+                max_dev: worst,
+                tolerance: 1e-7,
+            });
+            if key == "hopper" && kind == "sin" {
+                continue;
+            }
+            let (mut q, mut v) = (q0.clone(), v0.clone());
+            let mut worst = 0.0f64;
+            let steps = qs.len().min(100);
+            for (k, theirs) in qs.iter().take(steps).enumerate() {
+                model.control_step(
+                    &mut q,
+                    &mut v,
+                    &fixture_ctrl(kind == "sin", k, model.nu()),
+                    &inv,
+                );
+                worst = worst.max(relative_dev(&q, &num(theirs)?));
+            }
+            report.push(SectionCheck {
+                section: format!("contacts, {kind} control: free-running, {steps} control steps"),
+                items: steps,
+                max_dev: worst,
+                tolerance: 1e-6,
+            });
+        }
+    }
+    if report.is_empty() {
+        return Err(format!(
+            "models.{key} has none of random_states, free_flight, contact_rollouts"
+        ));
+    }
+    Ok(report)
+}
+
+/// Reads a walker fixture file (JSON) and replays it.
+pub fn check_walker_file(env: &str, path: &std::path::Path) -> Result<Vec<SectionCheck>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let file: Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    check_walker_fixtures(env, &file).map_err(|e| format!("{}: {e}", path.display()))
+}

@@ -136,3 +136,50 @@ fn the_demo_subcommand_trains_the_mlp() {
     assert_eq!(code, 0);
     assert!(out.contains("mse") && out.contains("done in"), "{out}");
 }
+
+/// The walkers replay MuJoCo's fixtures (the copies in envs/tests/data/walkers/); a fixture
+/// with one number altered is reported with exit code 1.
+#[test]
+fn check_env_replays_the_walker_fixtures() {
+    for env in ["hopper", "walker2d", "halfcheetah"] {
+        let (code, out, err) = delayrl(&[
+            "check-env",
+            "--env",
+            env,
+            "--reference",
+            &data("walkers/random_states.json"),
+            &data("walkers/free_flight.json"),
+            &data("walkers/contact_rollouts.json"),
+        ]);
+        assert_eq!(code, 0, "{env}: {out}{err}");
+        for section in [
+            "random states",
+            "free flight, euler",
+            "free flight, rk4",
+            "free-running",
+        ] {
+            assert!(out.contains(section), "{env}: no {section} in {out}");
+        }
+        assert!(!out.contains("MISMATCH"), "{out}");
+    }
+    // HalfCheetah's first free-flight qpos, shifted by 1e-6 at its first coordinate
+    let text = std::fs::read_to_string(data("walkers/free_flight.json")).unwrap();
+    let mut file: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let x = &mut file["models"]["half_cheetah"]["euler"]["qpos_after_each_sim_step"][0][0];
+    *x = serde_json::json!(x.as_f64().unwrap() + 1e-6);
+    let bad = std::env::temp_dir().join(format!("delayrl-bad-ff-{}.json", std::process::id()));
+    std::fs::write(&bad, file.to_string()).unwrap();
+    let (code, out, _) = delayrl(&[
+        "check-env",
+        "--env",
+        "halfcheetah",
+        "--reference",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("free flight, euler") && out.contains("MISMATCH"),
+        "{out}"
+    );
+    let _ = std::fs::remove_file(bad);
+}

@@ -100,9 +100,10 @@ enum Command {
     },
     /// Replay reference files (Gymnasium's recorded data) and report deviations.
     CheckEnv {
-        #[arg(long, value_parser = ["acrobot", "acrobot-nips", "cartpole", "pendulum", "ib"])]
+        #[arg(long, value_parser = ["acrobot", "acrobot-nips", "cartpole", "pendulum", "ib", "hopper", "walker2d", "halfcheetah"])]
         env: String,
-        /// JSONL reference files (single steps, episodes or derivative rows).
+        /// Reference files: JSONL (single steps, episodes or derivative rows), or for the
+        /// walkers MuJoCo's fixture JSON (walkers/mujoco-dynamics-fixtures.json or its parts).
         #[arg(long, required = true, num_args = 1..)]
         reference: Vec<PathBuf>,
     },
@@ -415,6 +416,25 @@ fn main() -> ExitCode {
         Command::CheckEnv { env, reference } => {
             let mut all_ok = true;
             for path in &reference {
+                if matches!(env.as_str(), "hopper" | "walker2d" | "halfcheetah") {
+                    match envs::check::check_walker_file(&env, path) {
+                        Ok(sections) => {
+                            println!("{}:", path.display());
+                            for s in sections {
+                                println!(
+                                    "    {}: max deviation {:.1e} (tolerance {:.0e}) — {}",
+                                    s.section,
+                                    s.max_dev,
+                                    s.tolerance,
+                                    if s.passed() { "ok" } else { "MISMATCH" }
+                                );
+                                all_ok &= s.passed();
+                            }
+                        }
+                        Err(e) => return fail(e),
+                    }
+                    continue;
+                }
                 match envs::check::check_file(&env, path) {
                     Ok(r) => {
                         println!(
