@@ -11,6 +11,7 @@ pub mod delay;
 pub mod industrial_benchmark;
 pub mod lqr;
 pub mod math;
+pub mod morimoto;
 pub mod planar;
 pub mod registry;
 pub mod render;
@@ -31,6 +32,7 @@ pub use delay::{
 pub use delay::{RandomDelayConfig, RandomDelayEnv, RandomDelayStep};
 pub use industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 pub use lqr::{Lqr, LqrConfig, LqrSolution};
+pub use morimoto::{Links, MorimotoBiped, MorimotoConfig};
 pub use registry::{EnvSpec, catalogue};
 pub use render::{Figure, Limb, Part};
 pub use vec_env::{VecEnv, VecStep};

@@ -15,6 +15,7 @@ use crate::delay::{
 };
 use crate::industrial_benchmark::{IbActions, IbConfig, IbReward, IndustrialBenchmark};
 use crate::lqr::{Lqr, LqrConfig};
+use crate::morimoto::{Links, MorimotoBiped, MorimotoConfig};
 use crate::walkers::{Walker, WalkerKind};
 
 /// One documented option of an env.
@@ -47,6 +48,18 @@ pub fn delay_options() -> Vec<EnvOption> {
             "random",
             "episode start: random (pad with random actions) | noop (no-op warm-up) | masked",
         ),
+    ]
+}
+
+/// The Morimoto bipeds' options.
+fn biped_options() -> Vec<EnvOption> {
+    vec![
+        opt(
+            "extended",
+            "false",
+            "observe hip height/rate, pitch/rate and ω̂ too",
+        ),
+        opt("max_steps", "200", "time limit (decisions)"),
     ]
 }
 
@@ -134,6 +147,16 @@ pub fn catalogue() -> Vec<EnvInfo> {
                 ),
                 opt("max_steps", "100", "time limit"),
             ],
+        },
+        EnvInfo {
+            name: "morimoto3",
+            summary: "Morimoto et al.'s three-link biped: choose the foot placement in [0, 0.6] rad at each Poincaré section, 200 decisions",
+            options: biped_options(),
+        },
+        EnvInfo {
+            name: "morimoto5",
+            summary: "Morimoto et al.'s five-link biped (knees): foot placement at each Poincaré section, 200 decisions",
+            options: biped_options(),
         },
         EnvInfo {
             name: "ib",
@@ -375,6 +398,18 @@ impl EnvSpec {
                 max_episode_steps: limit(100)?,
                 ..ReturnMapConfig::default()
             })?),
+            "morimoto3" | "morimoto5" => {
+                let links = if self.name == "morimoto3" {
+                    Links::Three
+                } else {
+                    Links::Five
+                };
+                Box::new(MorimotoBiped::new(MorimotoConfig {
+                    links,
+                    extended_observation: self.get("extended", false)?,
+                    max_episode_steps: limit(200)?,
+                }))
+            }
             "ib" => {
                 let actions = match self.get("actions", "continuous".to_string())?.as_str() {
                     "continuous" => IbActions::Continuous,

@@ -171,6 +171,9 @@ impl Model {
         }
         let kin: Kinematics = self.kinematics(q);
         for (c, cap) in self.capsules.iter().enumerate() {
+            if self.contactless.contains(&c) {
+                continue;
+            }
             let margin = cap.margin + self.floor.margin;
             let mu = cap.friction.max(self.floor.friction);
             let solref = [

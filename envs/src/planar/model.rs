@@ -96,6 +96,9 @@ pub struct Model {
     /// g in m/s², acting along −z.
     pub gravity: f64,
     pub floor: Floor,
+    /// Capsules that never touch the floor: drawn, not collided (the simple bipeds' leg
+    /// outlines; the swing foot while the three-link biped's scuffing rule disables it, §11.4).
+    pub contactless: Vec<usize>,
 }
 
 impl Model {

@@ -200,6 +200,7 @@ pub fn hopper() -> Model {
             solimp: [0.8, 0.8, 0.01, 0.5, 2.0],
             margin: 0.001,
         },
+        contactless: Vec::new(),
     }
 }
 
@@ -509,6 +510,7 @@ pub fn walker2d() -> Model {
             solimp: [0.9, 0.95, 0.001, 0.5, 2.0],
             margin: 0.0,
         },
+        contactless: Vec::new(),
     }
 }
 
@@ -829,5 +831,6 @@ pub fn half_cheetah() -> Model {
             solimp: [0.0, 0.8, 0.01, 0.5, 2.0],
             margin: 0.0,
         },
+        contactless: Vec::new(),
     }
 }
