@@ -26,7 +26,9 @@ use rand::{RngExt, SeedableRng};
 use crate::core::{
     Action, Env, EnvError, EpisodeClock, Space, Step, check_continuous, check_state,
 };
-use crate::planar::{Actuator, Body, Capsule, Dof, Floor, Integrator, InverseWeights, Model};
+use crate::planar::{
+    Actuator, Body, Capsule, Dof, Floor, Integrator, InverseWeights, Model, Solver,
+};
 use crate::render::Figure;
 
 /// Which robot.
@@ -226,6 +228,7 @@ pub fn biped_model(links: Links) -> Model {
             margin: 0.0,
         },
         contactless,
+        solver: Solver::Newton,
     }
 }
 

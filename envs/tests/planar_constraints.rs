@@ -7,6 +7,7 @@
 mod common;
 
 use common::{ROBOTS, robot, vec_of};
+use envs::planar::Solver;
 use serde_json::Value;
 
 fn data() -> Value {
@@ -46,8 +47,13 @@ fn inverse_weights_match_mujoco() {
 fn constraint_rows_forces_and_accelerations_match_mujoco_snapshots() {
     let d = data();
     let mut snapshots = 0;
-    for name in ROBOTS {
-        let m = robot(name);
+    // both solvers solve the same convex problem: both must reproduce MuJoCo's forces
+    for (name, solver) in ROBOTS
+        .iter()
+        .flat_map(|n| [(*n, Solver::Newton), (*n, Solver::GaussSeidel)])
+    {
+        let mut m = robot(name);
+        m.solver = solver;
         let inv = m.inverse_weights();
         for (s_idx, s) in d["models"][name]["constraint_snapshots"]
             .as_array()
@@ -57,7 +63,7 @@ fn constraint_rows_forces_and_accelerations_match_mujoco_snapshots() {
         {
             let (q, v, u) = (vec_of(&s["qpos"]), vec_of(&s["qvel"]), vec_of(&s["ctrl"]));
             let solved = m.constrained_acceleration(&q, &v, &u, &inv);
-            let at = format!("{name} snapshot {s_idx}");
+            let at = format!("{name} ({solver:?}) snapshot {s_idx}");
             let theirs_j: Vec<Vec<f64>> =
                 s["efc_J"].as_array().unwrap().iter().map(vec_of).collect();
             assert_eq!(solved.rows.len(), theirs_j.len(), "{at}: number of rows");

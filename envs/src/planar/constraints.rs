@@ -6,11 +6,13 @@
 //! cone with condim 3: J_n ± μ J_t and the two out-of-plane edges, J_n twice).
 //! Row parameters (§5.3): impedance d from solimp, K = 1/(d_w² τ_c² ζ²), B = 2/(d_w τ_c),
 //! aref = −B J v − K d (pos − margin), regulariser R from the constant inverse weights.
-//! The forces solve min_{f ≥ 0} ½ fᵀ(A + R)f + fᵀ(J a_0 − aref), A = J M⁻¹ Jᵀ (§5.4), by
-//! projected Gauss–Seidel; then a = a_0 + M⁻¹ Jᵀ f.
+//! The forces solve min_{f ≥ 0} ½ fᵀ(A + R)f + fᵀ(J a_0 − aref), A = J M⁻¹ Jᵀ (§5.4), and
+//! a = a_0 + M⁻¹ Jᵀ f — by MuJoCo's primal Newton method (the default: a few nv × nv solves,
+//! exact once the active set settles) or by projected Gauss–Seidel on the dual (the
+//! reference path; both match MuJoCo's snapshots).
 
 use super::dynamics::{Kinematics, SpdFactor};
-use super::model::Model;
+use super::model::{Model, Solver};
 
 /// What a constraint row constrains.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,6 +119,17 @@ impl Model {
 
     /// The active constraint rows at (q, v): joint limits, then contacts (§5.1–5.3).
     pub fn constraint_rows(&self, q: &[f64], v: &[f64], inv: &InverseWeights) -> Vec<Row> {
+        self.constraint_rows_at(&self.kinematics(q), q, v, inv)
+    }
+
+    /// The rows with the poses `kin` of q already computed.
+    pub fn constraint_rows_at(
+        &self,
+        kin: &Kinematics,
+        q: &[f64],
+        v: &[f64],
+        inv: &InverseWeights,
+    ) -> Vec<Row> {
         let nv = self.nv();
         let tau_c_min = 2.0 * self.timestep; // MuJoCo's "refsafe"
         let finish = |kind,
@@ -169,7 +182,6 @@ impl Model {
                 }
             }
         }
-        let kin: Kinematics = self.kinematics(q);
         for (c, cap) in self.capsules.iter().enumerate() {
             if self.contactless.contains(&c) {
                 continue;
@@ -189,7 +201,7 @@ impl Model {
                     continue;
                 }
                 let p = [e[0], 0.5 * dist];
-                let jp = self.point_jacobian(&kin, cap.body, p);
+                let jp = self.point_jacobian(kin, cap.body, p);
                 let (jt, jn): (Vec<f64>, Vec<f64>) = jp.iter().map(|c| (c[0], c[1])).unzip();
                 let w = inv.body[cap.body];
                 // pyramidal regulariser with impratio 1: R = 2μ² (1 − d)/d · W_b (1 + μ²)
@@ -230,49 +242,36 @@ impl Model {
         inv: &InverseWeights,
     ) -> Solved {
         let nv = self.nv();
-        let m = SpdFactor::new(&self.mass_matrix(q));
-        let f_smooth = self.smooth_force(q, v, ctrl);
+        let kin = self.kinematics(q);
+        let mass = self.mass_matrix_at(&kin);
+        let m = SpdFactor::new(&mass);
+        let f_smooth = self.smooth_force_at(&kin, q, v, ctrl);
         let a0 = m.solve(&f_smooth);
-        let rows = self.constraint_rows(q, v, inv);
+        let rows = self.constraint_rows_at(&kin, q, v, inv);
         let n = rows.len();
         if n == 0 {
             return Solved {
                 qacc: a0,
+                mass_matrix: mass,
                 qfrc_smooth: f_smooth,
                 qfrc_constraint: vec![0.0; nv],
                 rows,
                 forces: Vec::new(),
             };
         }
-        // A = J M⁻¹ Jᵀ through M⁻¹ Jᵀ columns
-        let minv_jt = m.solve_many(&rows.iter().map(|r| r.jac.as_slice()).collect::<Vec<_>>());
-        let mut a = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                a[i * n + j] = rows[i]
-                    .jac
-                    .iter()
-                    .zip(&minv_jt[j])
-                    .map(|(x, y)| x * y)
-                    .sum();
-            }
-            a[i * n + i] += rows[i].r;
-        }
-        let b: Vec<f64> = rows
-            .iter()
-            .map(|r| r.jac.iter().zip(&a0).map(|(j, a)| j * a).sum::<f64>() - r.aref)
-            .collect();
-        let forces = projected_gauss_seidel(&a, &b, n);
-        let mut qacc = a0;
+        let (qacc, forces) = match self.solver {
+            Solver::Newton => primal_newton(&mass, &a0, &rows),
+            Solver::GaussSeidel => dual_gauss_seidel(&m, &a0, &rows),
+        };
         let mut qfrc_constraint = vec![0.0; nv];
-        for (i, r) in rows.iter().enumerate() {
-            for k in 0..nv {
-                qacc[k] += minv_jt[i][k] * forces[i];
-                qfrc_constraint[k] += r.jac[k] * forces[i];
+        for (r, f) in rows.iter().zip(&forces) {
+            for (out, j) in qfrc_constraint.iter_mut().zip(&r.jac) {
+                *out += j * f;
             }
         }
         Solved {
             qacc,
+            mass_matrix: mass,
             qfrc_smooth: f_smooth,
             qfrc_constraint,
             rows,
@@ -285,10 +284,159 @@ impl Model {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Solved {
     pub qacc: Vec<f64>,
+    /// M(q), row-major (the Euler step reuses it for its implicit damping).
+    pub mass_matrix: Vec<f64>,
     pub qfrc_smooth: Vec<f64>,
     pub qfrc_constraint: Vec<f64>,
     pub rows: Vec<Row>,
     pub forces: Vec<f64>,
+}
+
+/// The dual problem min_{f ≥ 0} ½ fᵀ(A + R)f + fᵀ(J a₀ − aref), A = J M⁻¹ Jᵀ, by projected
+/// Gauss–Seidel; returns (a₀ + M⁻¹ Jᵀ f, f).
+fn dual_gauss_seidel(m: &SpdFactor, a0: &[f64], rows: &[Row]) -> (Vec<f64>, Vec<f64>) {
+    let n = rows.len();
+    // A = J M⁻¹ Jᵀ through M⁻¹ Jᵀ columns
+    let minv_jt = m.solve_many(&rows.iter().map(|r| r.jac.as_slice()).collect::<Vec<_>>());
+    let mut a = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            a[i * n + j] = dot(&rows[i].jac, &minv_jt[j]);
+        }
+        a[i * n + i] += rows[i].r;
+    }
+    let b: Vec<f64> = rows.iter().map(|r| dot(&r.jac, a0) - r.aref).collect();
+    let forces = projected_gauss_seidel(&a, &b, n);
+    let mut qacc = a0.to_vec();
+    for (column, f) in minv_jt.iter().zip(&forces) {
+        for (out, c) in qacc.iter_mut().zip(column) {
+            *out += c * f;
+        }
+    }
+    (qacc, forces)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// MuJoCo's primal formulation (§5.4): minimise over the acceleration a
+///   c(a) = ½ (a − a₀)ᵀ M (a − a₀) + Σᵢ ½ min(0, rᵢ)² / Rᵢ,   rᵢ = Jᵢ a − arefᵢ,
+/// whose minimiser is the dual's a = a₀ + M⁻¹ Jᵀ f with fᵢ = max(0, −rᵢ/Rᵢ). c is convex and
+/// piecewise quadratic, so Newton's method with an exact line search ends once the set of
+/// active rows (rᵢ < 0) stops changing: each step solves (M + Σ_active JᵢᵀJᵢ/Rᵢ) δ = −∇c.
+/// Returns (a, f).
+fn primal_newton(mass: &[f64], a0: &[f64], rows: &[Row]) -> (Vec<f64>, Vec<f64>) {
+    let nv = a0.len();
+    let mut a = a0.to_vec();
+    let residuals =
+        |a: &[f64]| -> Vec<f64> { rows.iter().map(|r| dot(&r.jac, a) - r.aref).collect() };
+    let mut r = residuals(&a);
+    for _ in 0..100 {
+        let active: Vec<bool> = r.iter().map(|&x| x < 0.0).collect();
+        // gradient M(a − a₀) + Σ_active Jᵢ rᵢ/Rᵢ and Hessian M + Σ_active JᵢᵀJᵢ/Rᵢ
+        let mut gradient = vec![0.0; nv];
+        let mut hessian = mass.to_vec();
+        for i in 0..nv {
+            gradient[i] = (0..nv).map(|j| mass[i * nv + j] * (a[j] - a0[j])).sum();
+        }
+        for ((row, &ri), _) in rows.iter().zip(&r).zip(&active).filter(|(_, on)| **on) {
+            let w = 1.0 / row.r;
+            for i in 0..nv {
+                gradient[i] += row.jac[i] * ri * w;
+                for j in 0..nv {
+                    hessian[i * nv + j] += row.jac[i] * row.jac[j] * w;
+                }
+            }
+        }
+        let delta: Vec<f64> = SpdFactor::new(&hessian)
+            .solve(&gradient)
+            .iter()
+            .map(|g| -g)
+            .collect();
+        let j_delta: Vec<f64> = rows.iter().map(|row| dot(&row.jac, &delta)).collect();
+        let m_delta: Vec<f64> = (0..nv)
+            .map(|i| dot(&mass[i * nv..(i + 1) * nv], &delta))
+            .collect();
+        let alpha = exact_line_search(&a, a0, &delta, &m_delta, &r, &j_delta, rows);
+        for (ak, dk) in a.iter_mut().zip(&delta) {
+            *ak += alpha * dk;
+        }
+        r = residuals(&a);
+        let same_active = r.iter().zip(&active).all(|(&x, &on)| (x < 0.0) == on);
+        if same_active && (alpha - 1.0).abs() < 1e-12 {
+            // the step was the exact minimiser of the quadratic with this active set
+            break;
+        }
+        if delta
+            .iter()
+            .all(|d| d.abs() < 1e-15 * (1.0 + a.iter().fold(0.0f64, |m, x| m.max(x.abs()))))
+        {
+            break;
+        }
+    }
+    let forces = r
+        .iter()
+        .zip(rows)
+        .map(|(&x, row)| (-x / row.r).max(0.0))
+        .collect();
+    (a, forces)
+}
+
+/// argmin over α ≥ 0 of c(a + α δ): the root of the increasing piecewise-linear
+/// φ'(α) = δᵀM(a − a₀) + α δᵀMδ + Σᵢ (Jᵢδ) min(0, rᵢ + α Jᵢδ)/Rᵢ, by Newton steps on φ'
+/// safeguarded by a bracket (exact once the step lands on the root's linear piece).
+fn exact_line_search(
+    a: &[f64],
+    a0: &[f64],
+    delta: &[f64],
+    m_delta: &[f64],
+    r: &[f64],
+    j_delta: &[f64],
+    rows: &[Row],
+) -> f64 {
+    let base: f64 = m_delta
+        .iter()
+        .zip(a.iter().zip(a0))
+        .map(|(md, (x, x0))| md * (x - x0))
+        .sum();
+    let curvature: f64 = dot(m_delta, delta);
+    let slope_at = |alpha: f64| -> (f64, f64) {
+        let (mut d1, mut d2) = (base + alpha * curvature, curvature);
+        for ((ri, jd), row) in r.iter().zip(j_delta).zip(rows) {
+            let ra = ri + alpha * jd;
+            if ra < 0.0 {
+                d1 += jd * ra / row.r;
+                d2 += jd * jd / row.r;
+            }
+        }
+        (d1, d2)
+    };
+    let (mut lo, mut hi) = (0.0, f64::INFINITY);
+    let mut alpha = 1.0;
+    for _ in 0..60 {
+        let (d1, d2) = slope_at(alpha);
+        if d1.abs() <= 1e-14 * (1.0 + base.abs()) {
+            return alpha;
+        }
+        if d1 < 0.0 {
+            lo = alpha;
+        } else {
+            hi = alpha;
+        }
+        let newton = alpha - d1 / d2;
+        alpha = if newton > lo && newton < hi {
+            newton
+        } else if hi.is_finite() {
+            0.5 * (lo + hi)
+        } else {
+            2.0 * alpha
+        };
+        if hi - lo < 1e-15 * (1.0 + lo) {
+            break;
+        }
+    }
+    alpha
 }
 
 /// min_{f ≥ 0} ½ fᵀ H f + fᵀ b by projected Gauss–Seidel sweeps in row order, from f = 0,

@@ -94,19 +94,48 @@ impl Model {
 
     /// M(q) = diag(armature) + Σ_b [m_b J_cbᵀ J_cb + I_b J_Θbᵀ J_Θb], row-major nv × nv.
     pub fn mass_matrix(&self, q: &[f64]) -> Vec<f64> {
+        self.mass_matrix_at(&self.kinematics(q))
+    }
+
+    /// The non-zero columns of body b's COM Jacobian and angular Jacobian, (dof, J_c, J_Θ):
+    /// the two slides, then the hinge of every body on its chain (the base's pitch last).
+    /// The other columns are zero, so M and the bias only loop over these (≤ 3 + depth).
+    fn chain_columns(
+        &self,
+        kin: &Kinematics,
+        b: usize,
+        out: &mut [(usize, [f64; 2], f64); 16],
+    ) -> usize {
+        out[0] = (0, [1.0, 0.0], 0.0);
+        out[1] = (1, [0.0, 1.0], 0.0);
+        let mut n = 2;
+        for k in self.ancestors(b) {
+            let body = &self.bodies[k];
+            let lever = perp(sub(kin.com[b], kin.pivot[k]));
+            out[n] = (
+                body.dof,
+                [body.sign * lever[0], body.sign * lever[1]],
+                body.sign,
+            );
+            n += 1;
+        }
+        n
+    }
+
+    /// M at the poses `kin` (see [`Model::mass_matrix`]).
+    pub fn mass_matrix_at(&self, kin: &Kinematics) -> Vec<f64> {
         let nv = self.nv();
-        let kin = self.kinematics(q);
         let mut m = vec![0.0; nv * nv];
         for (k, dof) in self.dofs.iter().enumerate() {
             m[k * nv + k] += dof.armature;
         }
+        let mut cols = [(0, [0.0; 2], 0.0); 16];
         for (b, body) in self.bodies.iter().enumerate() {
-            let jc = self.point_jacobian(&kin, b, kin.com[b]);
-            let jt = self.angular_jacobian(b);
-            for i in 0..nv {
-                for j in 0..nv {
-                    m[i * nv + j] += body.mass * (jc[i][0] * jc[j][0] + jc[i][1] * jc[j][1])
-                        + body.inertia * jt[i] * jt[j];
+            let n = self.chain_columns(kin, b, &mut cols);
+            for &(i, ci, ti) in &cols[..n] {
+                for &(j, cj, tj) in &cols[..n] {
+                    m[i * nv + j] +=
+                        body.mass * (ci[0] * cj[0] + ci[1] * cj[1]) + body.inertia * ti * tj;
                 }
             }
         }
@@ -118,14 +147,19 @@ impl Model {
     /// its chain b_0 … b_n = b (P_i the chain's pivots, P_{n+1} = c_b, Ω the body rates).
     /// Rotation adds nothing: J_Θ is constant in the plane.
     pub fn bias(&self, q: &[f64], v: &[f64]) -> Vec<f64> {
+        self.bias_at(&self.kinematics(q), v)
+    }
+
+    /// The bias at the poses `kin` (see [`Model::bias`]).
+    pub fn bias_at(&self, kin: &Kinematics, v: &[f64]) -> Vec<f64> {
         let nv = self.nv();
-        let kin = self.kinematics(q);
         // body rates Ω_b = Ω_parent + s_b v_dof(b) (parents come first)
-        let mut omega = vec![0.0; self.bodies.len()];
+        let mut omega = [0.0; 16];
         for (b, body) in self.bodies.iter().enumerate() {
             omega[b] = body.parent.map_or(0.0, |p| omega[p]) + body.sign * v[body.dof];
         }
         let mut c = vec![0.0; nv];
+        let mut cols = [(0, [0.0; 2], 0.0); 16];
         for (b, body) in self.bodies.iter().enumerate() {
             // walk up from c_b: the segment of body k runs from its pivot to the next point
             // down the chain (its child's pivot, or c_b for b itself)
@@ -138,9 +172,9 @@ impl Model {
                 acc[1] -= w2 * seg[1];
                 next = kin.pivot[k];
             }
-            let jc = self.point_jacobian(&kin, b, kin.com[b]);
-            for (ck, col) in c.iter_mut().zip(&jc) {
-                *ck += body.mass * (col[0] * acc[0] + col[1] * acc[1]);
+            let n = self.chain_columns(kin, b, &mut cols);
+            for &(dof, col, _) in &cols[..n] {
+                c[dof] += body.mass * (col[0] * acc[0] + col[1] * acc[1]);
             }
         }
         c
@@ -192,9 +226,20 @@ impl Model {
 
     /// f_smooth = τ_passive + τ_act − c.
     pub fn smooth_force(&self, q: &[f64], v: &[f64], ctrl: &[f64]) -> Vec<f64> {
+        self.smooth_force_at(&self.kinematics(q), q, v, ctrl)
+    }
+
+    /// f_smooth with the poses `kin` of q already computed.
+    pub fn smooth_force_at(
+        &self,
+        kin: &Kinematics,
+        q: &[f64],
+        v: &[f64],
+        ctrl: &[f64],
+    ) -> Vec<f64> {
         let passive = self.passive(q, v);
         let act = self.actuator_force(ctrl);
-        let bias = self.bias(q, v);
+        let bias = self.bias_at(kin, v);
         (0..self.nv())
             .map(|k| passive[k] + act[k] - bias[k])
             .collect()
@@ -207,34 +252,70 @@ impl Model {
     }
 }
 
-/// The Cholesky factor of a symmetric positive definite row-major matrix (faer's LLᵀ),
-/// factored once and reused for any number of right-hand sides.
+/// The Cholesky factor of a symmetric positive definite matrix (faer's LLᵀ, factored in
+/// place without allocating beyond the factor itself: these are 6 × 6 to 9 × 9 matrices
+/// factored tens of times per environment step), reused for any number of right-hand sides.
 pub struct SpdFactor {
     n: usize,
-    llt: faer::linalg::solvers::Llt<f64>,
+    /// Column-major; the lower triangle holds L.
+    factor: Vec<f64>,
+}
+
+/// Runs `f` with a scratch stack of at least `req` bytes, on the call stack when it fits.
+fn with_scratch<R>(
+    req: faer::dyn_stack::StackReq,
+    f: impl FnOnce(&mut faer::dyn_stack::MemStack) -> R,
+) -> R {
+    use std::mem::MaybeUninit;
+    let mut buffer = [MaybeUninit::<u8>::uninit(); 2048];
+    if req.size_bytes() + req.align_bytes() <= buffer.len() {
+        f(faer::dyn_stack::MemStack::new(&mut buffer))
+    } else {
+        let mut heap = faer::dyn_stack::MemBuffer::new(req);
+        f(faer::dyn_stack::MemStack::new(&mut heap))
+    }
 }
 
 impl SpdFactor {
+    /// Factors the symmetric n × n matrix `a` (row- or column-major: the same for a symmetric
+    /// matrix).
     pub fn new(a: &[f64]) -> Self {
+        use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
         let n = (a.len() as f64).sqrt() as usize;
         assert_eq!(n * n, a.len(), "SpdFactor: not a square matrix");
-        let mat = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
-        let llt = mat
-            .llt(faer::Side::Lower)
-            .expect("the mass matrix is positive definite");
-        SpdFactor { n, llt }
+        let mut factor = a.to_vec();
+        let req = cholesky_in_place_scratch::<f64>(n, faer::Par::Seq, Default::default());
+        with_scratch(req, |stack| {
+            let mat = faer::MatMut::from_column_major_slice_mut(&mut factor, n, n);
+            cholesky_in_place(
+                mat,
+                Default::default(),
+                faer::Par::Seq,
+                stack,
+                Default::default(),
+            )
+            .expect("the matrix is positive definite")
+        });
+        SpdFactor { n, factor }
+    }
+    /// b ← A⁻¹ b.
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        use faer::linalg::cholesky::llt::solve::solve_in_place;
+        let l = faer::MatRef::from_column_major_slice(&self.factor, self.n, self.n);
+        let rhs = faer::MatMut::from_column_major_slice_mut(b, self.n, 1);
+        with_scratch(faer::dyn_stack::StackReq::EMPTY, |stack| {
+            solve_in_place(l, rhs, faer::Par::Seq, stack)
+        });
     }
     /// A⁻¹ b.
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        self.solve_many(&[b]).pop().expect("one column")
+        let mut x = b.to_vec();
+        self.solve_in_place(&mut x);
+        x
     }
-    /// A⁻¹ b for every b of `rhs`, in one multi-column solve.
+    /// A⁻¹ b for every b of `rhs`.
     pub fn solve_many(&self, rhs: &[&[f64]]) -> Vec<Vec<f64>> {
-        let b = faer::Mat::<f64>::from_fn(self.n, rhs.len(), |i, j| rhs[j][i]);
-        let x = faer::linalg::solvers::Solve::solve(&self.llt, &b);
-        (0..rhs.len())
-            .map(|j| (0..self.n).map(|i| x[(i, j)]).collect())
-            .collect()
+        rhs.iter().map(|b| self.solve(b)).collect()
     }
 }
 

@@ -7,19 +7,21 @@ use super::dynamics::solve_spd;
 use super::model::{Integrator, Model};
 
 impl Model {
-    /// (qacc, total generalised force f_smooth + Jᵀf) at (q, v); contacts and limits only
-    /// with `constraints`.
+    /// (qacc, total generalised force f_smooth + Jᵀf, M(q)) at (q, v); contacts and limits
+    /// only with `constraints`.
     fn evaluate(
         &self,
         q: &[f64],
         v: &[f64],
         ctrl: &[f64],
         constraints: Option<&InverseWeights>,
-    ) -> (Vec<f64>, Vec<f64>) {
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         match constraints {
             None => {
-                let f = self.smooth_force(q, v, ctrl);
-                (solve_spd(&self.mass_matrix(q), &f), f)
+                let kin = self.kinematics(q);
+                let f = self.smooth_force_at(&kin, q, v, ctrl);
+                let m = self.mass_matrix_at(&kin);
+                (solve_spd(&m, &f), f, m)
             }
             Some(inv) => {
                 let s = self.constrained_acceleration(q, v, ctrl, inv);
@@ -29,7 +31,7 @@ impl Model {
                     .zip(&s.qfrc_constraint)
                     .map(|(a, b)| a + b)
                     .collect();
-                (s.qacc, total)
+                (s.qacc, total, s.mass_matrix)
             }
         }
     }
@@ -50,9 +52,8 @@ impl Model {
                 // the forces are solved with M; if any joint is damped, MuJoCo then integrates
                 // the damping implicitly: ã = (M + h·diag(damping))⁻¹ (f_smooth + Jᵀf).
                 // v⁺ = v + h ã, q⁺ = q + h v⁺ (semi-implicit)
-                let (qacc, force) = self.evaluate(q, v, ctrl, constraints);
+                let (qacc, force, mut m) = self.evaluate(q, v, ctrl, constraints);
                 let a = if self.dofs.iter().any(|d| d.damping > 0.0) {
-                    let mut m = self.mass_matrix(q);
                     for (k, d) in self.dofs.iter().enumerate() {
                         m[k * nv + k] += h * d.damping;
                     }

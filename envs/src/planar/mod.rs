@@ -12,4 +12,4 @@ pub mod robots;
 
 pub use constraints::{InverseWeights, Row, RowKind, Solved};
 pub use dynamics::{Kinematics, SpdFactor, solve_spd};
-pub use model::{Actuator, Body, Capsule, Dof, Floor, Integrator, Model};
+pub use model::{Actuator, Body, Capsule, Dof, Floor, Integrator, Model, Solver};

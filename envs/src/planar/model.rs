@@ -73,6 +73,16 @@ pub struct Actuator {
     pub ctrl_range: (f64, f64),
 }
 
+/// How the constraint forces are solved (walkers.md §5.4); both solve the same convex
+/// problem to round-off, the tests check both against MuJoCo's snapshots.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solver {
+    /// MuJoCo's primal Newton method with exact line search: a few nv × nv Cholesky solves.
+    Newton,
+    /// Projected Gauss–Seidel on the dual, from a cold start, to 1e-12.
+    GaussSeidel,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
     /// MuJoCo's semi-implicit Euler with implicit joint damping.
@@ -99,6 +109,7 @@ pub struct Model {
     /// Capsules that never touch the floor: drawn, not collided (the simple bipeds' leg
     /// outlines; the swing foot while the three-link biped's scuffing rule disables it, §11.4).
     pub contactless: Vec<usize>,
+    pub solver: Solver,
 }
 
 impl Model {

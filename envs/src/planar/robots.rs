@@ -6,7 +6,7 @@
 // MuJoCo's numbers verbatim (e.g. its 45° ranges in radians), not rewritten as constants.
 #![allow(clippy::approx_constant)]
 
-use super::model::{Actuator, Body, Capsule, Dof, Floor, Integrator, Model};
+use super::model::{Actuator, Body, Capsule, Dof, Floor, Integrator, Model, Solver};
 
 /// Hopper-v4: nq = nv = 6, 3 actuators, timestep 0.002, frame skip 4.
 pub fn hopper() -> Model {
@@ -201,6 +201,7 @@ pub fn hopper() -> Model {
             margin: 0.001,
         },
         contactless: Vec::new(),
+        solver: Solver::Newton,
     }
 }
 
@@ -511,6 +512,7 @@ pub fn walker2d() -> Model {
             margin: 0.0,
         },
         contactless: Vec::new(),
+        solver: Solver::Newton,
     }
 }
 
@@ -832,5 +834,6 @@ pub fn half_cheetah() -> Model {
             margin: 0.0,
         },
         contactless: Vec::new(),
+        solver: Solver::Newton,
     }
 }
