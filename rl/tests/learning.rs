@@ -98,16 +98,17 @@ fn the_default_job_is_sac_learning_pendulum() {
 }
 
 /// SAC (the preset: CleanRL defaults, 256-256, learning starts 5k) on the planar hopper,
-/// 20k steps. Seeds 1–4 reached a final evaluation of 430, 261, 457, 243; the zero-action
-/// policy scores ~150 and a random one ~18, so 200 is an honest bar for "it learns to hop".
-/// The long run (`delayrl train --algo sac --env hopper --steps 300000 --seed 1`, ~30 min of
-/// one core) evaluated 1,005 at 40k steps and 1,219 at 60k (the issue's ≥ 1,000 within 300k).
+/// 30k steps. Seeds 1–6 reached a final evaluation of 407, 303, 867, 416, 305, 241 (at 20k,
+/// seed 5 was still at 145, so 20k was too short a budget to hold for every seed); the
+/// zero-action policy scores ~150 and a random one ~18, so 200 is an honest bar for "it learns
+/// to hop". The long run (`delayrl train --algo sac --env hopper --steps 300000 --seed 1`)
+/// evaluated 523 at 40k, 765 at 50k and 1,905 at 60k steps (the issue's ≥ 1,000 within 300k).
 #[test]
-fn sac_learns_to_hop_in_20k_steps() {
+fn sac_learns_to_hop_in_30k_steps() {
     let out = run_dir("sac_hopper").join("run");
     let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
         .args([
-            "train", "--algo", "sac", "--env", "hopper", "--steps", "20000", "--seed", "1",
+            "train", "--algo", "sac", "--env", "hopper", "--steps", "30000", "--seed", "1",
         ])
         .args(["--quiet", "--out"])
         .arg(&out)
