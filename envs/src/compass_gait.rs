@@ -710,14 +710,14 @@ impl Env for CompassGait {
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
         self.clock.check(NAME)?;
         let u = parse_action(NAME, action, MAX_TORQUE)?;
-        let params = self.cfg.params.clone();
+        let params = &self.cfg.params;
         let hip_before = self.hip_x();
         let mut remaining = CONTROL_PERIOD;
         let mut fell = false;
         // at most one heel strike fits in 10 ms (re-arming needs δ to sweep past 0.1)
         while remaining > 1e-15 {
             match self.swing.advance(
-                &params,
+                params,
                 self.cfg.slope,
                 u,
                 remaining,

@@ -27,7 +27,7 @@ use crate::core::{
     Action, Env, EnvError, EpisodeClock, Space, Step, check_continuous, check_state,
 };
 use crate::planar::{
-    Actuator, Body, Capsule, Dof, Floor, Integrator, InverseWeights, Model, Solver,
+    Actuator, Body, Capsule, Dof, Floor, Integrator, InverseWeights, Kinematics, Model, Solver,
 };
 use crate::render::Figure;
 
@@ -136,13 +136,13 @@ pub fn biped_model(links: Links) -> Model {
     let mut capsules = vec![outline("trunk", 0, [0.0, h], [0.0, h + 0.01])];
     let mut contactless = vec![0];
     let foot = [0.0, FOOT_RADIUS];
-    for side in ["right", "left"] {
+    for names in &SIDES {
         let hip_dof = dofs.len();
         match links {
             Links::Three => {
                 let leg = bodies.len();
                 bodies.push(body(
-                    side_name(side, "leg"),
+                    names.leg,
                     Some(0),
                     hip_dof,
                     -1.0,
@@ -151,15 +151,15 @@ pub fn biped_model(links: Links) -> Model {
                     [0.0, h - 0.2],
                     1.0e-2,
                 ));
-                dofs.push(hinge(side_name(side, "hip"), (-1.5, 1.5), HIP_GAINS));
+                dofs.push(hinge(names.hip, (-1.5, 1.5), HIP_GAINS));
                 contactless.push(capsules.len());
-                capsules.push(outline(side_name(side, "leg"), leg, [0.0, h], foot));
-                capsules.push(contact(side_name(side, "foot"), leg, foot));
+                capsules.push(outline(names.leg, leg, [0.0, h], foot));
+                capsules.push(contact(names.foot, leg, foot));
             }
             Links::Five => {
                 let (thigh, knee_z) = (bodies.len(), h - 0.2);
                 bodies.push(body(
-                    side_name(side, "thigh"),
+                    names.thigh,
                     Some(0),
                     hip_dof,
                     -1.0,
@@ -169,7 +169,7 @@ pub fn biped_model(links: Links) -> Model {
                     6.9e-4,
                 ));
                 bodies.push(body(
-                    side_name(side, "shin"),
+                    names.shin,
                     Some(thigh),
                     hip_dof + 1,
                     1.0,
@@ -178,22 +178,12 @@ pub fn biped_model(links: Links) -> Model {
                     [0.0, knee_z - 0.1],
                     1.4e-4,
                 ));
-                dofs.push(hinge(side_name(side, "hip"), (-1.5, 1.5), HIP_GAINS));
-                dofs.push(hinge(side_name(side, "knee"), (0.0, 2.0), KNEE_GAINS));
+                dofs.push(hinge(names.hip, (-1.5, 1.5), HIP_GAINS));
+                dofs.push(hinge(names.knee, (0.0, 2.0), KNEE_GAINS));
                 contactless.extend([capsules.len(), capsules.len() + 1]);
-                capsules.push(outline(
-                    side_name(side, "thigh"),
-                    thigh,
-                    [0.0, h],
-                    [0.0, knee_z],
-                ));
-                capsules.push(outline(
-                    side_name(side, "shin"),
-                    thigh + 1,
-                    [0.0, knee_z],
-                    foot,
-                ));
-                capsules.push(contact(side_name(side, "foot"), thigh + 1, foot));
+                capsules.push(outline(names.thigh, thigh, [0.0, h], [0.0, knee_z]));
+                capsules.push(outline(names.shin, thigh + 1, [0.0, knee_z], foot));
+                capsules.push(contact(names.foot, thigh + 1, foot));
             }
         }
     }
@@ -232,22 +222,34 @@ pub fn biped_model(links: Links) -> Model {
     }
 }
 
-fn side_name(side: &str, part: &str) -> &'static str {
-    match (side, part) {
-        ("right", "leg") => "right_leg",
-        ("left", "leg") => "left_leg",
-        ("right", "hip") => "right_hip",
-        ("left", "hip") => "left_hip",
-        ("right", "thigh") => "right_thigh",
-        ("left", "thigh") => "left_thigh",
-        ("right", "shin") => "right_shin",
-        ("left", "shin") => "left_shin",
-        ("right", "knee") => "right_knee",
-        ("left", "knee") => "left_knee",
-        ("right", "foot") => "right_foot",
-        _ => "left_foot",
-    }
+/// The part names of one side, as the model lists them.
+struct PartNames {
+    leg: &'static str,
+    hip: &'static str,
+    thigh: &'static str,
+    shin: &'static str,
+    knee: &'static str,
+    foot: &'static str,
 }
+
+const SIDES: [PartNames; 2] = [
+    PartNames {
+        leg: "right_leg",
+        hip: "right_hip",
+        thigh: "right_thigh",
+        shin: "right_shin",
+        knee: "right_knee",
+        foot: "right_foot",
+    },
+    PartNames {
+        leg: "left_leg",
+        hip: "left_hip",
+        thigh: "left_thigh",
+        shin: "left_shin",
+        knee: "left_knee",
+        foot: "left_foot",
+    },
+];
 
 /// A quintic on [s0, s1] from (p0, p0', p0'') to (p1, 0, 0), derivatives in s; held at p1
 /// beyond s1 and at p(s0) before s0 (minimum-jerk profile, §11.4).
@@ -360,6 +362,13 @@ enum Decision {
     Touchdown,
 }
 
+/// What one simulation step led to (a fall wins over a decision reached at the same step).
+enum SimEvent {
+    Running,
+    Decision,
+    Fell,
+}
+
 /// The walking controller's state: oscillator, stance leg, swing plan, scuffing guard.
 #[derive(Clone, Debug, PartialEq)]
 struct Gait {
@@ -382,6 +391,23 @@ struct Gait {
 }
 
 impl Gait {
+    /// Just after a right-foot touchdown: the left leg swings from `swing_hip_angle` towards
+    /// the initial placement, ω̂ at its initial value, the trailing foot still on the floor.
+    fn after_right_touchdown(swing_hip_angle: f64) -> Self {
+        Gait {
+            stance: Side::Right,
+            phase: 0.0,
+            omega: OMEGA_INITIAL,
+            time: 0.0,
+            last_touchdown: 0.0,
+            swing_hip: Quintic::new(0.0, [swing_hip_angle, 0.0, 0.0], 1.0, INITIAL_PLACEMENT),
+            placement: INITIAL_PLACEMENT,
+            decided: false,
+            swing_was_touching: true,
+            swing_contact_off: false,
+        }
+    }
+
     /// s = (φ − φ_touchdown)/π ∈ [0, 1].
     fn half_cycle(&self) -> f64 {
         let start = match self.stance {
@@ -471,18 +497,7 @@ impl MorimotoBiped {
         MorimotoBiped {
             q: model.qpos0.clone(),
             v: vec![0.0; model.nv()],
-            gait: Gait {
-                stance: Side::Right,
-                phase: 0.0,
-                omega: OMEGA_INITIAL,
-                time: 0.0,
-                last_touchdown: 0.0,
-                swing_hip: Quintic::hold(0.0),
-                placement: INITIAL_PLACEMENT,
-                decided: false,
-                swing_was_touching: true,
-                swing_contact_off: false,
-            },
+            gait: Gait::after_right_touchdown(0.0),
             model,
             inv,
             legs,
@@ -517,15 +532,15 @@ impl MorimotoBiped {
 
     /// World position of a leg's foot centre.
     pub fn foot(&self, side: Side) -> [f64; 2] {
+        self.foot_at(&self.model.kinematics(&self.q), side)
+    }
+
+    /// The foot centre with the poses `kin` of the current q already computed.
+    fn foot_at(&self, kin: &Kinematics, side: Side) -> [f64; 2] {
         let leg = &self.legs[side.index()];
-        let kin = self.model.kinematics(&self.q);
         let cap = &self.model.capsules[leg.foot_capsule];
         self.model
             .point(&kin.theta, &kin.pivot, leg.foot_body, cap.a)
-    }
-
-    fn foot_touching(&self, side: Side) -> bool {
-        self.foot(side)[1] - FOOT_RADIUS < 0.0
     }
 
     /// (x, z) of the hip, which is the trunk's pitch pivot (q₀, q₁).
@@ -552,6 +567,7 @@ impl MorimotoBiped {
         let mut drive = |dof: usize, target: f64, (kp, kd): (f64, f64)| {
             let (angle, rate) = (self.q[dof], self.v[dof]);
             let torque = (kp * (target - angle) - kd * rate).clamp(-TORQUE_LIMIT, TORQUE_LIMIT);
+            // actuator k drives hinge dof 3 + k (see `biped_model`)
             ctrl[dof - 3] = torque + kd * rate;
         };
         let stance = &self.legs[self.gait.stance.index()];
@@ -569,8 +585,7 @@ impl MorimotoBiped {
 
     /// A fall (§11.5): hip below 0.6 of standing height, |pitch| > 1 rad, a knee on the floor,
     /// no touchdown for 2 s, or a diverged simulation.
-    fn fallen(&self) -> bool {
-        let kin = self.model.kinematics(&self.q);
+    fn fallen(&self, kin: &Kinematics) -> bool {
         let knee_down = self
             .legs
             .iter()
@@ -598,40 +613,47 @@ impl MorimotoBiped {
     /// One simulation step (0.5 ms) of the controller and the robot, outside the decision
     /// loop (for tests and diagnostics); true if a decision point was reached.
     pub fn simulate_one_step(&mut self) -> bool {
-        self.sim_step().is_some()
+        matches!(self.sim_step(), SimEvent::Decision)
     }
 
-    /// One simulation step of the controller and the robot; returns a decision point if one
-    /// was reached.
-    fn sim_step(&mut self) -> Option<Decision> {
+    /// One simulation step of the controller and the robot, and what it led to (the poses
+    /// are computed once, after the step, for the contact rules and the fall test).
+    fn sim_step(&mut self) -> SimEvent {
         let ctrl = self.servo();
         self.model.step(&mut self.q, &mut self.v, &ctrl, &self.inv);
+        let kin = self.model.kinematics(&self.q);
         let g = &mut self.gait;
         g.time += TIMESTEP;
         g.phase += g.omega * TIMESTEP;
-        let swing = g.stance.other();
+        let (stance, swing) = (g.stance, g.stance.other());
+        let swing_foot = self.foot_at(&kin, swing);
         if self.cfg.links == Links::Three && self.gait.swing_contact_off {
             // the scuffing rule: back on once the swing foot is ahead of the stance foot and
             // clear of the floor; its next contact is the touchdown
-            let (swing_foot, stance_foot) = (self.foot(swing), self.foot(self.gait.stance));
+            let stance_foot = self.foot_at(&kin, stance);
             if swing_foot[0] > stance_foot[0] && swing_foot[1] - FOOT_RADIUS > 0.0 {
                 self.set_swing_contact(false);
             }
         }
-        let touching = !self.gait.swing_contact_off && self.foot_touching(swing);
+        let touching = !self.gait.swing_contact_off && swing_foot[1] - FOOT_RADIUS < 0.0;
         let g = &self.gait;
         let refractory = 0.25 * PI / g.omega;
         let touchdown =
             touching && !g.swing_was_touching && g.time - g.last_touchdown >= refractory;
         self.gait.swing_was_touching = touching;
-        if touchdown {
-            return self.touchdown();
+        let decision = if touchdown {
+            self.touchdown()
+        } else {
+            let g = &self.gait;
+            (!g.decided && g.half_cycle() >= 0.5).then_some(Decision::Section)
+        };
+        if self.fallen(&kin) {
+            SimEvent::Fell
+        } else if decision.is_some() {
+            SimEvent::Decision
+        } else {
+            SimEvent::Running
         }
-        let g = &mut self.gait;
-        if !g.decided && g.half_cycle() >= 0.5 {
-            return Some(Decision::Section);
-        }
-        None
     }
 
     /// The swing foot landed: adapt ω̂, swap the legs, reset the phase, plan the new swing.
@@ -684,19 +706,7 @@ impl MorimotoBiped {
         self.v[0] = leg_rate * -r[1];
         self.v[1] = leg_rate * r[0];
         self.v[right.hip] = -leg_rate;
-        let left_hip_angle = self.q[left.hip];
-        self.gait = Gait {
-            stance: Side::Right,
-            phase: 0.0,
-            omega: OMEGA_INITIAL,
-            time: 0.0,
-            last_touchdown: 0.0,
-            swing_hip: Quintic::new(0.0, [left_hip_angle, 0.0, 0.0], 1.0, INITIAL_PLACEMENT),
-            placement: INITIAL_PLACEMENT,
-            decided: false,
-            swing_was_touching: true,
-            swing_contact_off: false,
-        };
+        self.gait = Gait::after_right_touchdown(self.q[left.hip]);
         self.model
             .contactless
             .retain(|&c| c != self.legs[0].foot_capsule && c != self.legs[1].foot_capsule);
@@ -750,13 +760,13 @@ impl Env for MorimotoBiped {
         let (x0, t0) = (self.q[0], g.time);
         let mut fell = false;
         for _ in 0..MAX_SIM_STEPS {
-            let decision = self.sim_step();
-            if self.fallen() {
-                fell = true;
-                break;
-            }
-            if decision.is_some() {
-                break;
+            match self.sim_step() {
+                SimEvent::Running => {}
+                SimEvent::Decision => break,
+                SimEvent::Fell => {
+                    fell = true;
+                    break;
+                }
             }
         }
         let reward = if fell {

@@ -327,51 +327,58 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// active rows (rᵢ < 0) stops changing: each step solves (M + Σ_active JᵢᵀJᵢ/Rᵢ) δ = −∇c.
 /// Returns (a, f).
 fn primal_newton(mass: &[f64], a0: &[f64], rows: &[Row]) -> (Vec<f64>, Vec<f64>) {
-    let nv = a0.len();
+    let (nv, n) = (a0.len(), rows.len());
     let mut a = a0.to_vec();
-    let residuals =
-        |a: &[f64]| -> Vec<f64> { rows.iter().map(|r| dot(&r.jac, a) - r.aref).collect() };
-    let mut r = residuals(&a);
+    let residuals = |a: &[f64], r: &mut Vec<f64>| {
+        r.clear();
+        r.extend(rows.iter().map(|row| dot(&row.jac, a) - row.aref));
+    };
+    let mut r = Vec::with_capacity(n);
+    residuals(&a, &mut r);
+    // buffers reused by every iteration
+    let (mut active, mut delta, mut hessian) = (vec![false; n], vec![0.0; nv], vec![0.0; nv * nv]);
+    let (mut j_delta, mut m_delta) = (vec![0.0; n], vec![0.0; nv]);
     for _ in 0..100 {
-        let active: Vec<bool> = r.iter().map(|&x| x < 0.0).collect();
-        // gradient M(a − a₀) + Σ_active Jᵢ rᵢ/Rᵢ and Hessian M + Σ_active JᵢᵀJᵢ/Rᵢ
-        let mut gradient = vec![0.0; nv];
-        let mut hessian = mass.to_vec();
-        for i in 0..nv {
-            gradient[i] = (0..nv).map(|j| mass[i * nv + j] * (a[j] - a0[j])).sum();
+        for (on, &x) in active.iter_mut().zip(&r) {
+            *on = x < 0.0;
+        }
+        // gradient M(a − a₀) + Σ_active Jᵢ rᵢ/Rᵢ and Hessian M + Σ_active JᵢᵀJᵢ/Rᵢ; the step
+        // δ = −H⁻¹ ∇c is solved in place in the gradient's buffer
+        hessian.copy_from_slice(mass);
+        for (i, g) in delta.iter_mut().enumerate() {
+            *g = (0..nv).map(|j| mass[i * nv + j] * (a[j] - a0[j])).sum();
         }
         for ((row, &ri), _) in rows.iter().zip(&r).zip(&active).filter(|(_, on)| **on) {
             let w = 1.0 / row.r;
             for i in 0..nv {
-                gradient[i] += row.jac[i] * ri * w;
+                delta[i] += row.jac[i] * ri * w;
                 for j in 0..nv {
                     hessian[i * nv + j] += row.jac[i] * row.jac[j] * w;
                 }
             }
         }
-        let delta: Vec<f64> = SpdFactor::new(&hessian)
-            .solve(&gradient)
-            .iter()
-            .map(|g| -g)
-            .collect();
-        let j_delta: Vec<f64> = rows.iter().map(|row| dot(&row.jac, &delta)).collect();
-        let m_delta: Vec<f64> = (0..nv)
-            .map(|i| dot(&mass[i * nv..(i + 1) * nv], &delta))
-            .collect();
+        SpdFactor::new(&hessian).solve_in_place(&mut delta);
+        for d in delta.iter_mut() {
+            *d = -*d;
+        }
+        for (jd, row) in j_delta.iter_mut().zip(rows) {
+            *jd = dot(&row.jac, &delta);
+        }
+        for (i, md) in m_delta.iter_mut().enumerate() {
+            *md = dot(&mass[i * nv..(i + 1) * nv], &delta);
+        }
         let alpha = exact_line_search(&a, a0, &delta, &m_delta, &r, &j_delta, rows);
         for (ak, dk) in a.iter_mut().zip(&delta) {
             *ak += alpha * dk;
         }
-        r = residuals(&a);
+        residuals(&a, &mut r);
         let same_active = r.iter().zip(&active).all(|(&x, &on)| (x < 0.0) == on);
         if same_active && (alpha - 1.0).abs() < 1e-12 {
             // the step was the exact minimiser of the quadratic with this active set
             break;
         }
-        if delta
-            .iter()
-            .all(|d| d.abs() < 1e-15 * (1.0 + a.iter().fold(0.0f64, |m, x| m.max(x.abs()))))
-        {
+        let scale = 1.0 + a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if delta.iter().all(|d| d.abs() < 1e-15 * scale) {
             break;
         }
     }
