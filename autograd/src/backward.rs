@@ -6,10 +6,14 @@
 use crate::graph::{
     BinaryOp, LeafKind, Node, Op, ReduceOp, UnaryOp, aux_slice, value_data, value_shape,
 };
+use crate::kernels::attention::{
+    AttentionDims, row_dots, softmax_rows_backward, weighted_rows, weighted_rows_transposed,
+};
 use crate::kernels::axis::for_each_lane;
 use crate::kernels::broadcast::{Side, binary_backward};
 use crate::kernels::elementwise::{acc1, acc2, acc3};
 use crate::kernels::matmul::{MatOperand, MatmulPlan, gemm};
+use crate::kernels::reduce::lane_sum;
 use crate::ops_support::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
 use crate::ops_support::{invert_perm, permute_copy, row_stats};
 use crate::{Float, Grads, Graph, Shape, Tensor, Var, pool};
@@ -88,6 +92,22 @@ impl<'a, T: Float> Graph<'a, T> {
                 // same elements, new shape: dy moves to x under x's shape, no copy
                 let sx = value_shape(&nodes[x.index()]);
                 store.give(x, dy.reshape(sx));
+                continue;
+            }
+            if let Op::Binary(BinaryOp::Add, a, b) = node.op
+                && a != b
+                && value_shape(&nodes[a.index()]) == dy.shape()
+                && value_shape(&nodes[b.index()]) == dy.shape()
+            {
+                // a + b without broadcasting (residual connections): both sides receive dy
+                // itself, so the buffer moves to one side and only the other gets a copy
+                if nodes[b.index()].requires_grad {
+                    let (dst, fresh) = store.slot(b, dy.shape());
+                    acc1(dst, fresh, dy.data(), |v| v);
+                }
+                if nodes[a.index()].requires_grad {
+                    store.give(a, dy);
+                }
                 continue;
             }
             backward_node(nodes, aux, i, node, &dy, &mut store);
@@ -572,13 +592,8 @@ fn backward_node<T: Float>(
                     }
                 }
                 if let Some((dst, fresh)) = dx.as_mut() {
-                    let (mut m1, mut m2) = (T::ZERO, T::ZERO);
-                    for ((&v, &gy), &ga) in row.iter().zip(gr).zip(gd) {
-                        let dxh = gy * ga;
-                        m1 += dxh;
-                        m2 += dxh * (v - mean) * rstd;
-                    }
-                    let (m1, m2) = (m1 * inv_d, m2 * inv_d);
+                    let m1 = lane_sum(d, |c| gr[c] * gd[c]) * inv_d;
+                    let m2 = lane_sum(d, |c| gr[c] * gd[c] * (row[c] - mean) * rstd) * inv_d;
                     let dr = &mut dst[r * d..(r + 1) * d];
                     for (((o, &v), &gy), &ga) in dr.iter_mut().zip(row).zip(gr).zip(gd) {
                         let val = rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
@@ -613,6 +628,47 @@ fn backward_node<T: Float>(
             if need(target) {
                 let (dst, fresh) = store.slot(target, shape(target));
                 acc2(dst, fresh, pd, td, |p, t| scale * clip(t - p));
+            }
+        }
+
+        Op::Attention {
+            q,
+            k,
+            v,
+            probs,
+            heads,
+            scale,
+        } => {
+            // S = scale·Q Kᵀ (+ mask), P = softmax_rows(S), C = P V:
+            // dV = Pᵀ dC, dP = dC Vᵀ, dS = P ⊙ (dP − rowsum(P ⊙ dP)),
+            // dQ = scale·dS K, dK = scale·dSᵀ Q (the mask is a constant)
+            let (sq, sk) = (shape(q), shape(k));
+            let dims = AttentionDims {
+                batch: sq.dim(0),
+                heads: heads as usize,
+                tq: sq.dim(1),
+                tk: sk.dim(1),
+                dh: sq.dim(2) / heads as usize,
+            };
+            let p = data(probs);
+            if need(q) || need(k) {
+                // scale is folded into dS once, so dQ and dK are plain weighted sums
+                let mut ds = pool::take_for_overwrite(dims.head_matrices_len());
+                row_dots(dims, g, data(v), &mut ds);
+                softmax_rows_backward(dims, p, &mut ds, scale);
+                if need(q) {
+                    let (dst, fresh) = store.slot(q, sq);
+                    weighted_rows(dims, &ds, data(k), dst, fresh);
+                }
+                if need(k) {
+                    let (dst, fresh) = store.slot(k, sk);
+                    weighted_rows_transposed(dims, &ds, data(q), dst, fresh);
+                }
+                pool::give_back(ds);
+            }
+            if need(v) {
+                let (dst, fresh) = store.slot(v, shape(v));
+                weighted_rows_transposed(dims, p, g, dst, fresh);
             }
         }
     }

@@ -168,7 +168,44 @@ impl_float!(
     libm::log1pf,
     libm::tanhf,
     libm::erff,
-    libm::powf
+    libm::powf,
+    // Cody–Waite reduction e^x = 2^n·e^r, |r| ≤ ln2/2, and Cephes' expf polynomial for e^r
+    // (relative error ≤ 3e-7, pinned by a test). Every step is a plain add, multiply, compare
+    // or integer op, so a loop over it vectorises; no FMA is used, so the scalar and the
+    // vector builds give identical bits. n comes from the 1.5·2²³ rounding trick, and 2^n is
+    // applied as two normal halves so that n = 128 (x up to ln(f32::MAX)) stays finite.
+    #[inline(always)]
+    fn exp_kernel(self) -> f32 {
+        const LOG2_E: f32 = std::f32::consts::LOG2_E;
+        const LN2_HI: f32 = 0.693_359_4;
+        const LN2_LO: f32 = -2.121_944_4e-4;
+        const ROUND: f32 = 12_582_912.0;
+        const LO: f32 = -87.336_54;
+        const HI: f32 = 88.722_83;
+        let x = self.clamp(LO, HI);
+        let shifted = x * LOG2_E + ROUND;
+        let n = shifted - ROUND;
+        let r = (x - n * LN2_HI) - n * LN2_LO;
+        let poly =
+            ((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+                + 1.666_666_5e-1)
+                * r
+                + 0.5;
+        let e_r = poly * (r * r) + r + 1.0;
+        let n_int = shifted.to_bits().wrapping_sub(ROUND.to_bits()) as i32;
+        let half = n_int >> 1;
+        let pow2 = |k: i32| f32::from_bits((k.wrapping_add(127) as u32) << 23);
+        let e = e_r * pow2(half) * pow2(n_int - half);
+        if self.is_nan() {
+            self
+        } else if self < LO {
+            0.0
+        } else if self > HI {
+            f32::INFINITY
+        } else {
+            e
+        }
+    }
 );
 impl_float!(
     f64,

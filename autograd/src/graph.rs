@@ -184,6 +184,15 @@ pub(crate) enum Op<T> {
         target: Var,
         delta: T,
     },
+    /// fused multi-head attention; `probs` is its saved softmax `[B, H, Tq, Tk]`, a constant
+    Attention {
+        q: Var,
+        k: Var,
+        v: Var,
+        probs: Var,
+        heads: u32,
+        scale: T,
+    },
 }
 
 pub(crate) enum Value<'a, T: Float> {

@@ -333,7 +333,7 @@ fn f32_exp_kernel_is_accurate_over_its_range() {
     let mut worst = 0f64;
     for i in 0..400_000 {
         let x = -87.0f32 + i as f32 * (175.0 / 400_000.0);
-        if x > 88.5 {
+        if x > 88.72 {
             break;
         }
         let (a, b) = (x.exp_kernel() as f64, (x as f64).exp());
@@ -343,4 +343,8 @@ fn f32_exp_kernel_is_accurate_over_its_range() {
     assert_eq!(f32::NEG_INFINITY.exp_kernel(), 0.0);
     assert_eq!((-1000.0f32).exp_kernel(), 0.0);
     assert_eq!(0.0f32.exp_kernel(), 1.0);
+    assert!(f32::NAN.exp_kernel().is_nan());
+    assert_eq!(89.0f32.exp_kernel(), f32::INFINITY);
+    assert!(88.72f32.exp_kernel().is_finite());
+    assert!((-87.3f32).exp_kernel() > 0.0);
 }

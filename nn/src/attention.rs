@@ -125,23 +125,11 @@ impl<T: Float> MultiHeadAttention<T> {
         let q = self.q.forward(g, xq);
         let k = self.k.forward(g, xkv);
         let v = self.v.forward(g, xkv);
-        let (q, k, v) = (
-            g.split_heads(q, h),
-            g.split_heads(k, h),
-            g.split_heads(v, h),
-        );
-        let scores = g.matmul_nt(q, k); // [B·H, Tq, Tk]
-        let scores = g.mul_scalar(scores, T::from_f64(1.0 / ((d / h) as f64).sqrt()));
-        let scores = match mask.additive::<T>(b, h, tq, tk) {
-            Some(m) => {
-                let m = g.constant(m);
-                g.add(scores, m)
-            }
-            None => scores,
-        };
-        let p = g.softmax_last(scores);
-        let ctx = g.matmul(p, v); // [B·H, Tq, d/H]
-        let ctx = g.merge_heads(ctx, h);
+        // one fused node reads the heads in place from the projections (autograd's
+        // `attention`); `tests/gradcheck` checks it against the unfused composition
+        let mask = mask.additive::<T>(b, h, tq, tk).map(|m| g.constant(m));
+        let scale = T::from_f64(1.0 / ((d / h) as f64).sqrt());
+        let ctx = g.attention(q, k, v, h, scale, mask);
         self.o.forward(g, ctx)
     }
 }

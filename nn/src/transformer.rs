@@ -1,4 +1,4 @@
-//! Pre-LayerNorm transformer encoder blocks and stacks.
+//! Transformer encoder blocks (pre-LayerNorm by default, post-LayerNorm on request) and stacks.
 
 use autograd::{Float, Graph, Var};
 use rand::Rng;
@@ -28,10 +28,20 @@ pub struct BlockConfig {
     pub dropout: f64,
     pub activation: Activation,
     pub init: Init,
+    /// LayerNorm before each sub-layer (pre-LN, GPT-2 and the belief transformers) or after
+    /// each residual sum (post-LN, the original Transformer and PyTorch's default
+    /// `nn.TransformerEncoderLayer(norm_first=False)`). Configs written before the option
+    /// existed load as pre-LN.
+    #[serde(default = "pre_layer_norm")]
+    pub norm_first: bool,
+}
+
+fn pre_layer_norm() -> bool {
+    true
 }
 
 impl BlockConfig {
-    /// GELU feed-forward, dropout 0.1, PyTorch default init.
+    /// Pre-LN, GELU feed-forward, dropout 0.1, PyTorch default init.
     pub fn new(d_model: usize, heads: usize, d_ff: usize) -> Self {
         BlockConfig {
             d_model,
@@ -40,11 +50,13 @@ impl BlockConfig {
             dropout: 0.1,
             activation: Activation::Gelu,
             init: Init::TorchDefault,
+            norm_first: true,
         }
     }
 }
 
-/// x ← x + Drop(MHA(LN₁(x))); x ← x + Drop(W₂ act(W₁ LN₂(x))).
+/// Pre-LN: x ← x + Drop(MHA(LN₁(x))); x ← x + Drop(FF(LN₂(x))).
+/// Post-LN: x ← LN₁(x + Drop(MHA(x))); x ← LN₂(x + Drop(FF(x))). FF(h) = W₂ act(W₁ h).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EncoderBlock<T: Float = f32> {
@@ -55,6 +67,8 @@ pub struct EncoderBlock<T: Float = f32> {
     pub ff2: Linear<T>,
     pub dropout: Dropout,
     pub activation: Activation,
+    #[serde(default = "pre_layer_norm")]
+    pub norm_first: bool,
 }
 crate::impl_module!(EncoderBlock<T> { ln1, attn, ln2, ff1, ff2 });
 
@@ -68,6 +82,7 @@ impl<T: Float> EncoderBlock<T> {
             ff2: Linear::new(cfg.d_ff, cfg.d_model, true, cfg.init, rng),
             dropout: Dropout::new(cfg.dropout),
             activation: cfg.activation,
+            norm_first: cfg.norm_first,
         }
     }
     /// x: `[B, T, d]` -> `[B, T, d]`; `train_rng: None` = evaluation (no dropout).
@@ -78,20 +93,49 @@ impl<T: Float> EncoderBlock<T> {
         mask: AttentionMask<'_>,
         mut train_rng: Option<&mut dyn rand::Rng>,
     ) -> Var {
-        let h = self.ln1.forward(g, x);
+        if self.norm_first {
+            let h = self.ln1.forward(g, x);
+            let a = self.self_attention(g, h, mask, reborrow(&mut train_rng));
+            let x = g.add(x, a);
+            let h = self.ln2.forward(g, x);
+            let f = self.feed_forward(g, h, train_rng);
+            g.add(x, f)
+        } else {
+            let a = self.self_attention(g, x, mask, reborrow(&mut train_rng));
+            let x = g.add(x, a);
+            let x = self.ln1.forward(g, x);
+            let f = self.feed_forward(g, x, train_rng);
+            let x = g.add(x, f);
+            self.ln2.forward(g, x)
+        }
+    }
+    /// Drop(MHA(h)).
+    fn self_attention<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        h: Var,
+        mask: AttentionMask<'_>,
+        train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
         let a = self.attn.forward(g, h, mask);
-        let a = self.dropout.forward(g, a, reborrow(&mut train_rng));
-        let x = g.add(x, a);
-        let h = self.ln2.forward(g, x);
+        self.dropout.forward(g, a, train_rng)
+    }
+    /// Drop(W₂ act(W₁ h)).
+    fn feed_forward<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        h: Var,
+        train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
         let f = self.ff1.forward(g, h);
         let f = self.activation.apply(g, f);
         let f = self.ff2.forward(g, f);
-        let f = self.dropout.forward(g, f, train_rng);
-        g.add(x, f)
+        self.dropout.forward(g, f, train_rng)
     }
 }
 
-/// A stack of pre-LN blocks followed by a final LayerNorm (as GPT-2 / DFBT).
+/// A stack of blocks followed by a final LayerNorm (as GPT-2 / DFBT with pre-LN blocks; with
+/// post-LN blocks it is one more normalisation, as PyTorch's `TransformerEncoder(norm=…)`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct TransformerEncoder<T: Float = f32> {

@@ -1,6 +1,7 @@
 //! Fused losses: mean squared error and Huber, each one node.
 
 use crate::graph::Op;
+use crate::kernels::reduce::lane_sum;
 use crate::{Float, Graph, Tensor, Var, pool};
 
 impl<'a, T: Float> Graph<'a, T> {
@@ -18,10 +19,7 @@ impl<'a, T: Float> Graph<'a, T> {
     pub fn mse(&mut self, pred: Var, target: Var) -> Var {
         self.check_same("mse", pred, target);
         let (p, t) = (self.data(pred), self.data(target));
-        let mut s = T::ZERO;
-        for (&p, &t) in p.iter().zip(t) {
-            s += (p - t) * (p - t);
-        }
+        let s = lane_sum(p.len(), |i| (p[i] - t[i]) * (p[i] - t[i]));
         let loss = s / T::from_usize(p.len().max(1));
         self.push_op(
             Tensor::scalar(loss),
@@ -55,14 +53,11 @@ impl<'a, T: Float> Graph<'a, T> {
 }
 
 /// Mean and 1/√(var + eps) of one row (biased variance, as PyTorch).
-#[inline]
+#[inline(always)]
 pub(crate) fn row_stats<T: Float>(row: &[T], eps: T) -> (T, T) {
     let n = T::from_usize(row.len().max(1));
-    let mean = row.iter().fold(T::ZERO, |s, &v| s + v) / n;
-    let var = row
-        .iter()
-        .fold(T::ZERO, |s, &v| s + (v - mean) * (v - mean))
-        / n;
+    let mean = lane_sum(row.len(), |i| row[i]) / n;
+    let var = lane_sum(row.len(), |i| (row[i] - mean) * (row[i] - mean)) / n;
     (mean, T::ONE / (var + eps).sqrt())
 }
 

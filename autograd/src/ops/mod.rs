@@ -1,6 +1,7 @@
 //! Ops as methods on `Graph`, one file per family. Each computes its forward value here;
 //! every derivative is in `backward.rs`.
 
+mod attention;
 mod elementwise;
 mod fused;
 mod index;

@@ -113,6 +113,18 @@ fn encoder_block() {
         "pre-LN encoder block (causal)",
         &mut block,
         |m, g, v| m.forward(g, v[0], AttentionMask::causal(), None),
+        std::slice::from_ref(&x),
+    );
+    let post = BlockConfig {
+        norm_first: false,
+        activation: Activation::Relu,
+        ..cfg
+    };
+    let mut block = EncoderBlock::<f64>::new(&post, &mut r);
+    check_module(
+        "post-LN encoder block (ReLU, no mask)",
+        &mut block,
+        |m, g, v| m.forward(g, v[0], AttentionMask::none(), None),
         &[x],
     );
 }

@@ -1,6 +1,7 @@
 //! The gradient-check suite: every differentiable op of `autograd`, checked in f64 against
 //! fourth-order central finite differences (see `delayrl_tests` for the method and bound).
 
+mod attention;
 mod composite;
 mod elementwise;
 mod index;

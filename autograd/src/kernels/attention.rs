@@ -1,0 +1,406 @@
+//! Fused multi-head scaled dot-product attention on token-major tensors.
+//!
+//! Layouts (row-major): queries `[B, Tq, H·dh]`, keys and values `[B, Tk, H·dh]`, context
+//! `[B, Tq, H·dh]`, head h owning columns `h·dh..(h+1)·dh` of every token row. These are the
+//! projections' own outputs, so no head is ever split out or merged back (the unfused graph
+//! copies q, k, v and the context through two permutes each way). Per-head matrices
+//! `[B, H, Tq, Tk]` hold the scores, the softmax and its gradient.
+//!
+//! Forward, per (batch, head): S = scale·Q Kᵀ + M, P = softmax_rows(S), C = P V.
+//! Backward: dV = Pᵀ dC, dP = dC Vᵀ, dS = P ⊙ (dP − rowsum(P ⊙ dP)), dQ = scale·dS K,
+//! dK = scale·dSᵀ Q.
+//!
+//! At seq 16 and dh 32 each head's products are far too small for a blocked GEMM (faer spent
+//! most of the unfused attention's time in per-call set-up), so these are direct loops. Each
+//! sum runs in one fixed order and the vector lanes only ever span the *other* index, so the
+//! AVX2 and the baseline build of a loop (chosen at run time by `pulp`) round identically:
+//! results are the same bit for bit on every machine path.
+
+use pulp::{Arch, Simd, WithSimd};
+
+use crate::Float;
+
+/// Sizes of one attention call.
+#[derive(Clone, Copy, Debug)]
+pub struct AttentionDims {
+    pub batch: usize,
+    pub heads: usize,
+    /// Queries per sequence.
+    pub tq: usize,
+    /// Keys (and values) per sequence.
+    pub tk: usize,
+    /// Width of one head.
+    pub dh: usize,
+}
+
+impl AttentionDims {
+    /// Width of a token row, H·dh.
+    fn width(&self) -> usize {
+        self.heads * self.dh
+    }
+    /// Offset of head h's slice of token t of sequence b, in a `[B, T, H·dh]` tensor with
+    /// `t_len` tokens per sequence.
+    fn token(&self, b: usize, t: usize, t_len: usize, h: usize) -> usize {
+        (b * t_len + t) * self.width() + h * self.dh
+    }
+    /// Offset of row i of head (b, h) in a `[B, H, Tq, Tk]` tensor.
+    fn head_row(&self, b: usize, h: usize, i: usize) -> usize {
+        ((b * self.heads + h) * self.tq + i) * self.tk
+    }
+    /// Elements of a `[B, H, Tq, Tk]` tensor.
+    pub fn head_matrices_len(&self) -> usize {
+        self.batch * self.heads * self.tq * self.tk
+    }
+}
+
+/// A kernel body, run once compiled for the best instruction set `pulp` finds at run time.
+trait Kernel {
+    fn run(self);
+}
+
+struct Dispatch<K>(K);
+
+impl<K: Kernel> WithSimd for Dispatch<K> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        // `run` is `#[inline(always)]`: its loops are compiled inside pulp's
+        // `#[target_feature]` function and vectorise with that instruction set
+        self.0.run()
+    }
+}
+
+fn dispatch(kernel: impl Kernel) {
+    Arch::new().dispatch(Dispatch(kernel));
+}
+
+/// `out[b,h,i,j] = Σ_e a[b,i,h,e] · c[b,j,h,e]`: Q Kᵀ (scores) and dC Vᵀ (dP), per head.
+/// `a` is `[B, Tq, H·dh]`, `c` is `[B, Tk, H·dh]`, `out` is `[B, H, Tq, Tk]`.
+pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) {
+    struct RowDots<'s, T> {
+        dims: AttentionDims,
+        a: &'s [T],
+        c: &'s [T],
+        out: &'s mut [T],
+    }
+    impl<T: Float> Kernel for RowDots<'_, T> {
+        #[inline(always)]
+        fn run(self) {
+            let RowDots { dims, a, c, out } = self;
+            let AttentionDims { tq, tk, dh, .. } = dims;
+            // c of one head, transposed to [dh, Tk] so the inner loop runs along j
+            let mut ct = vec![T::ZERO; dh * tk];
+            for b in 0..dims.batch {
+                for h in 0..dims.heads {
+                    for j in 0..tk {
+                        let row = &c[dims.token(b, j, tk, h)..][..dh];
+                        for (e, &value) in row.iter().enumerate() {
+                            ct[e * tk + j] = value;
+                        }
+                    }
+                    let a_at = |i: usize| dims.token(b, i, tq, h);
+                    weighted_sums(
+                        out,
+                        tq,
+                        |i| dims.head_row(b, h, i),
+                        tk,
+                        true,
+                        dh,
+                        |i, e| a[a_at(i) + e],
+                        |e| &ct[e * tk..][..tk],
+                    );
+                }
+            }
+        }
+    }
+    check_lengths(dims, a.len(), c.len(), out.len());
+    dispatch(RowDots { dims, a, c, out });
+}
+
+/// In place on `[B, H, Tq, Tk]` scores: `p = softmax_rows(scale·s + mask)`, where `mask` is
+/// additive, `[Tq, Tk]` (shared) or `[B·H, Tq, Tk]`. A row whose every entry is −inf gets
+/// zeros (the convention of `Graph::softmax`).
+pub fn softmax_rows<T: Float>(dims: AttentionDims, scores: &mut [T], scale: T, mask: Option<&[T]>) {
+    struct SoftmaxRows<'s, T> {
+        tk: usize,
+        scores: &'s mut [T],
+        scale: T,
+        mask: Option<&'s [T]>,
+    }
+    impl<T: Float> Kernel for SoftmaxRows<'_, T> {
+        #[inline(always)]
+        fn run(self) {
+            let SoftmaxRows {
+                tk,
+                scores,
+                scale,
+                mask,
+            } = self;
+            for (r, row) in scores.chunks_exact_mut(tk).enumerate() {
+                match mask {
+                    Some(m) => {
+                        let m = &m[(r * tk) % m.len()..][..tk];
+                        for (s, &add) in row.iter_mut().zip(m) {
+                            *s = *s * scale + add;
+                        }
+                    }
+                    None => row.iter_mut().for_each(|s| *s *= scale),
+                }
+                let max = row.iter().fold(T::NEG_INFINITY, |m, &s| m.maxf(s));
+                if max == T::NEG_INFINITY {
+                    row.fill(T::ZERO);
+                    continue;
+                }
+                row.iter_mut().for_each(|s| *s = (*s - max).exp_kernel());
+                let inv_sum = T::ONE / row.iter().fold(T::ZERO, |acc, &e| acc + e);
+                row.iter_mut().for_each(|e| *e *= inv_sum);
+            }
+        }
+    }
+    assert_eq!(
+        scores.len(),
+        dims.head_matrices_len(),
+        "softmax_rows: scores"
+    );
+    if let Some(m) = mask {
+        assert!(
+            m.len() == dims.tq * dims.tk || m.len() == dims.head_matrices_len(),
+            "softmax_rows: mask of {} entries",
+            m.len()
+        );
+    }
+    let tk = dims.tk;
+    dispatch(SoftmaxRows {
+        tk,
+        scores,
+        scale,
+        mask,
+    });
+}
+
+/// In place on `[B, H, Tq, Tk]`: `dp ← scale · p ⊙ (dp − Σ_j p ⊙ dp)`, the gradient of the
+/// scaled scores from that of the probabilities (softmax's Jacobian, then the scale).
+pub fn softmax_rows_backward<T: Float>(dims: AttentionDims, probs: &[T], dp: &mut [T], scale: T) {
+    struct SoftmaxBackward<'s, T> {
+        tk: usize,
+        probs: &'s [T],
+        dp: &'s mut [T],
+        scale: T,
+    }
+    impl<T: Float> Kernel for SoftmaxBackward<'_, T> {
+        #[inline(always)]
+        fn run(self) {
+            let SoftmaxBackward {
+                tk,
+                probs,
+                dp,
+                scale,
+            } = self;
+            for (p, d) in probs.chunks_exact(tk).zip(dp.chunks_exact_mut(tk)) {
+                let dot = p
+                    .iter()
+                    .zip(d.iter())
+                    .fold(T::ZERO, |s, (&p, &d)| s + p * d);
+                for (d, &p) in d.iter_mut().zip(p) {
+                    *d = scale * (p * (*d - dot));
+                }
+            }
+        }
+    }
+    assert!(
+        probs.len() == dims.head_matrices_len() && dp.len() == probs.len(),
+        "softmax_rows_backward: lengths"
+    );
+    let tk = dims.tk;
+    dispatch(SoftmaxBackward {
+        tk,
+        probs,
+        dp,
+        scale,
+    });
+}
+
+/// `out[b,i,h,:] (=|+=) Σ_j w[b,h,i,j] · y[b,j,h,:]`: the context P V and dQ = dS K.
+/// `w` is `[B, H, Tq, Tk]`, `y` is `[B, Tk, H·dh]`, `out` is `[B, Tq, H·dh]`; `fresh`
+/// overwrites (stale contents allowed), otherwise the result is added.
+pub fn weighted_rows<T: Float>(dims: AttentionDims, w: &[T], y: &[T], out: &mut [T], fresh: bool) {
+    weighted_head_rows(dims, w, false, y, out, fresh);
+}
+
+/// `out[b,j,h,:] (=|+=) Σ_i w[b,h,i,j] · x[b,i,h,:]`: dV = Pᵀ dC and dK = dSᵀ Q.
+/// `w` is `[B, H, Tq, Tk]`, `x` is `[B, Tq, H·dh]`, `out` is `[B, Tk, H·dh]`.
+pub fn weighted_rows_transposed<T: Float>(
+    dims: AttentionDims,
+    w: &[T],
+    x: &[T],
+    out: &mut [T],
+    fresh: bool,
+) {
+    weighted_head_rows(dims, w, true, x, out, fresh);
+}
+
+/// Both of the above: per head, output row r is a sum over the input rows s weighted by
+/// w[r, s] (or w[s, r] when `transposed`), with Tq and Tk swapping roles.
+fn weighted_head_rows<T: Float>(
+    dims: AttentionDims,
+    w: &[T],
+    transposed: bool,
+    rows: &[T],
+    out: &mut [T],
+    fresh: bool,
+) {
+    struct WeightedHeadRows<'s, T> {
+        dims: AttentionDims,
+        w: &'s [T],
+        transposed: bool,
+        rows: &'s [T],
+        out: &'s mut [T],
+        fresh: bool,
+    }
+    impl<T: Float> Kernel for WeightedHeadRows<'_, T> {
+        #[inline(always)]
+        fn run(self) {
+            let WeightedHeadRows {
+                dims,
+                w,
+                transposed,
+                rows,
+                out,
+                fresh,
+            } = self;
+            let AttentionDims { tq, tk, dh, .. } = dims;
+            let (n_out, n_in) = if transposed { (tk, tq) } else { (tq, tk) };
+            // w[i, j] sits at i·Tk + j: (r, s) = (i, j), or (j, i) when transposed
+            let (r_stride, s_stride) = if transposed { (1, tk) } else { (tk, 1) };
+            for b in 0..dims.batch {
+                for h in 0..dims.heads {
+                    let w0 = dims.head_row(b, h, 0);
+                    weighted_sums(
+                        out,
+                        n_out,
+                        |r| dims.token(b, r, n_out, h),
+                        dh,
+                        fresh,
+                        n_in,
+                        |r, s| w[w0 + r * r_stride + s * s_stride],
+                        |s| &rows[dims.token(b, s, n_in, h)..][..dh],
+                    );
+                }
+            }
+        }
+    }
+    let (n_out, n_in) = if transposed {
+        (dims.tk, dims.tq)
+    } else {
+        (dims.tq, dims.tk)
+    };
+    assert!(
+        w.len() == dims.head_matrices_len()
+            && rows.len() == dims.batch * n_in * dims.width()
+            && out.len() == dims.batch * n_out * dims.width(),
+        "weighted_head_rows: lengths"
+    );
+    dispatch(WeightedHeadRows {
+        dims,
+        w,
+        transposed,
+        rows,
+        out,
+        fresh,
+    });
+}
+
+/// Lanes of one accumulator: with a constant width it lives in vector registers for the
+/// whole sum (two AVX2 registers of f32).
+const LANES: usize = 16;
+/// Output rows summed together: their independent accumulators hide the add latency that a
+/// single in-order sum would wait on (4 rows × 16 lanes = 8 AVX2 registers).
+const ROWS: usize = 4;
+
+/// For every output row r < `n_out`: `out[at(r) + l] (=|+=) Σ_s weight(r, s) · row(s)[l]`,
+/// l < `width`, each sum over s in order 0, 1, …, n − 1 from 0 (so the result does not
+/// depend on how rows and lanes are blocked); every `row(s)` has `width` elements. `fresh`
+/// overwrites, otherwise adds. The core of every kernel above.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn weighted_sums<'r, T: Float + 'r>(
+    out: &mut [T],
+    n_out: usize,
+    at: impl Fn(usize) -> usize,
+    width: usize,
+    fresh: bool,
+    n: usize,
+    weight: impl Fn(usize, usize) -> T,
+    row: impl Fn(usize) -> &'r [T],
+) {
+    let mut first = 0;
+    while first < n_out {
+        if first + ROWS <= n_out {
+            block::<ROWS, T>(out, first, &at, width, fresh, n, &weight, &row);
+            first += ROWS;
+        } else {
+            block::<1, T>(out, first, &at, width, fresh, n, &weight, &row);
+            first += 1;
+        }
+    }
+}
+
+/// `weighted_sums` for the output rows `first..first + R`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block<'r, const R: usize, T: Float + 'r>(
+    out: &mut [T],
+    first: usize,
+    at: &impl Fn(usize) -> usize,
+    width: usize,
+    fresh: bool,
+    n: usize,
+    weight: &impl Fn(usize, usize) -> T,
+    row: &impl Fn(usize) -> &'r [T],
+) {
+    let mut start = 0;
+    while start < width {
+        let lanes = LANES.min(width - start);
+        let mut acc = [[T::ZERO; LANES]; R];
+        if lanes == LANES {
+            for s in 0..n {
+                let x: &[T; LANES] = row(s)[start..start + LANES].try_into().unwrap();
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let w = weight(first + r, s);
+                    for l in 0..LANES {
+                        acc_r[l] += w * x[l];
+                    }
+                }
+            }
+        } else {
+            for s in 0..n {
+                let x = &row(s)[start..start + lanes];
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let w = weight(first + r, s);
+                    for (a, &x_l) in acc_r.iter_mut().zip(x) {
+                        *a += w * x_l;
+                    }
+                }
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            let o = at(first + r) + start;
+            let dst = &mut out[o..o + lanes];
+            if fresh {
+                dst.copy_from_slice(&acc_r[..lanes]);
+            } else {
+                dst.iter_mut().zip(acc_r).for_each(|(d, &a)| *d += a);
+            }
+        }
+        start += lanes;
+    }
+}
+
+fn check_lengths(dims: AttentionDims, a: usize, c: usize, out: usize) {
+    assert!(
+        a == dims.batch * dims.tq * dims.width()
+            && c == dims.batch * dims.tk * dims.width()
+            && out == dims.head_matrices_len(),
+        "row_dots: lengths {a}, {c}, {out} do not fit {dims:?}"
+    );
+}
