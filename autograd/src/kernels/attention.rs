@@ -16,8 +16,7 @@
 //! AVX2 and the baseline build of a loop (chosen at run time by `pulp`) round identically:
 //! results are the same bit for bit on every machine path.
 
-use pulp::{Arch, Simd, WithSimd};
-
+use super::{Kernel, dispatch};
 use crate::Float;
 
 /// Sizes of one attention call.
@@ -51,27 +50,6 @@ impl AttentionDims {
     pub fn head_matrices_len(&self) -> usize {
         self.batch * self.heads * self.tq * self.tk
     }
-}
-
-/// A kernel body, run once compiled for the best instruction set `pulp` finds at run time.
-trait Kernel {
-    fn run(self);
-}
-
-struct Dispatch<K>(K);
-
-impl<K: Kernel> WithSimd for Dispatch<K> {
-    type Output = ();
-    #[inline(always)]
-    fn with_simd<S: Simd>(self, _simd: S) {
-        // `run` is `#[inline(always)]`: its loops are compiled inside pulp's
-        // `#[target_feature]` function and vectorise with that instruction set
-        self.0.run()
-    }
-}
-
-fn dispatch(kernel: impl Kernel) {
-    Arch::new().dispatch(Dispatch(kernel));
 }
 
 /// `out[b,h,i,j] = Σ_e a[b,i,h,e] · c[b,j,h,e]`: Q Kᵀ (scores) and dC Vᵀ (dP), per head.
