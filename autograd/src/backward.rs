@@ -431,16 +431,49 @@ fn backward_node<T: Float>(
             let (sx, sw) = (shape(x), shape(w));
             let (d_in, d_out) = (sw.dim(0), sw.dim(1));
             let rows = sx.numel() / d_in.max(1);
-            if need(x) {
-                let (dst, fresh) = store.slot(x, sx);
-                let wt = MatOperand::new(data(w), d_in, d_out, true);
-                gemm(
-                    dst,
-                    !fresh,
-                    MatOperand::new(g, rows, d_out, false),
-                    wt,
-                    T::ONE,
-                );
+            let concat_parts = match nodes[x.index()].op {
+                Op::Concat { inputs, axis } if axis as usize + 1 == sx.rank() => {
+                    Some(aux_slice(aux, inputs))
+                }
+                _ => None,
+            };
+            match concat_parts {
+                // x = [x₁ | x₂ | …] along its last axis and some part takes no gradient (a
+                // critic's observation next to its action): dxₚ = dY·Wₚᵀ from the rows Wₚ of
+                // the weight for the parts that need it, straight into their slots, and no
+                // product at all for the others
+                Some(parts) if parts.iter().any(|&p| !need(Var(p))) => {
+                    let mut first_row = 0;
+                    for &p in parts {
+                        let part = Var(p);
+                        let sp = shape(part);
+                        let width = sp.last();
+                        if need(part) {
+                            let (dst, fresh) = store.slot(part, sp);
+                            let w_rows = &data(w)[first_row * d_out..(first_row + width) * d_out];
+                            gemm(
+                                dst,
+                                !fresh,
+                                MatOperand::new(g, rows, d_out, false),
+                                MatOperand::new(w_rows, width, d_out, true),
+                                T::ONE,
+                            );
+                        }
+                        first_row += width;
+                    }
+                }
+                _ if need(x) => {
+                    let (dst, fresh) = store.slot(x, sx);
+                    let wt = MatOperand::new(data(w), d_in, d_out, true);
+                    gemm(
+                        dst,
+                        !fresh,
+                        MatOperand::new(g, rows, d_out, false),
+                        wt,
+                        T::ONE,
+                    );
+                }
+                _ => {}
             }
             if need(w) {
                 let (dst, fresh) = store.slot(w, sw);

@@ -76,3 +76,62 @@ fn linear() {
         }
     }
 }
+
+/// A linear layer over `[constant | x | constant | y]` (a critic's observation beside its
+/// action): only the parts that take a gradient get one, straight from their rows of the
+/// weight. Checked with the concatenation also used elsewhere (its own gradient adds to the
+/// parts), batched 3-D input, and a concatenation along another axis (the general path).
+#[test]
+fn linear_over_a_concatenation_with_constant_parts() {
+    let mut r = rng(1450);
+    let obs = uniform(&mut r, &[4, 5], -1.0, 1.0);
+    let other = uniform(&mut r, &[4, 2], -1.0, 1.0);
+    let inputs = [
+        uniform(&mut r, &[4, 3], -1.0, 1.0),
+        uniform(&mut r, &[4, 1], -1.0, 1.0),
+        uniform(&mut r, &[11, 6], -0.8, 0.8),
+        uniform(&mut r, &[6], -0.3, 0.3),
+        uniform(&mut r, &[11, 2], -0.8, 0.8),
+    ];
+    check_grad(
+        "linear([obs | x | other | y]) twice, plus tanh of the concatenation",
+        |g, v| {
+            let (c1, c2) = (g.constant(obs.clone()), g.constant(other.clone()));
+            let sa = g.concat_last(&[c1, v[0], c2, v[1]]);
+            let q1 = g.linear(sa, v[2], Some(v[3]));
+            let q2 = g.linear(sa, v[4], None);
+            let t = g.tanh(sa);
+            let (s1, s2, s3) = (g.sum(q1), g.sum(q2), g.sum(t));
+            let s = g.add(s1, s2);
+            g.add(s, s3)
+        },
+        &inputs,
+    );
+    let seq_obs = uniform(&mut r, &[2, 3, 5], -1.0, 1.0);
+    check_grad(
+        "linear([obs | x]) on [B, T, d]",
+        |g, v| {
+            let c = g.constant(seq_obs.clone());
+            let sa = g.concat_last(&[c, v[0]]);
+            g.linear(sa, v[1], Some(v[2]))
+        },
+        &[
+            uniform(&mut r, &[2, 3, 2], -1.0, 1.0),
+            uniform(&mut r, &[7, 4], -0.8, 0.8),
+            uniform(&mut r, &[4], -0.3, 0.3),
+        ],
+    );
+    let rows_obs = uniform(&mut r, &[2, 3], -1.0, 1.0);
+    check_grad(
+        "linear over a concatenation of rows (axis 0)",
+        |g, v| {
+            let c = g.constant(rows_obs.clone());
+            let x = g.concat(&[c, v[0]], 0);
+            g.linear(x, v[1], None)
+        },
+        &[
+            uniform(&mut r, &[2, 3], -1.0, 1.0),
+            uniform(&mut r, &[3, 4], -0.8, 0.8),
+        ],
+    );
+}
