@@ -96,12 +96,21 @@ impl RunConfig {
                 // plus a learning rate decayed linearly to 0: with a constant rate the greedy
                 // policy often collapses late (CartPole 500 -> ~110 between evaluations;
                 // Acrobot episodes stuck at -500); the decay fixed Double DQN on Acrobot on
-                // all 5 seeds tried and lifted CartPole's final evaluation to 7 of 10 seeds
+                // all 5 seeds tried
                 let mut trainer = OffPolicyConfig {
                     total_steps: if base == "cartpole" { 150_000 } else { 100_000 },
                     lr_final_fraction: 0.0,
                     ..OffPolicyConfig::default()
                 };
+                if base == "cartpole" {
+                    // §21's settings end >= 450 on only ~70% of seeds, in PyTorch as here
+                    // (22 of 30 at 100k steps): the greedy policy collapses between
+                    // evaluations. 3-step returns (failure reaches the Q-values of earlier
+                    // states sooner) and a 256-256 network ended at 500 on all 30 seeds tried
+                    // (1-30); either alone: 9 and 8 of 10. README, "Presets".
+                    trainer.n_step = 3;
+                    dqn.hidden = vec![256, 256];
+                }
                 if base == "ib" {
                     // the Industrial Benchmark thesis (algorithms.md §19)
                     dqn = ib_thesis_dqn(algo == "ddqn");

@@ -54,25 +54,24 @@ fn double_dqn_learns_acrobot_in_100k_steps() {
     );
 }
 
-/// DQN on CartPole-v1, 150k steps, the preset. Seeds 1–10: every run reaches a greedy
-/// evaluation of 500; the *final* evaluation is ≥ 450 on 7 of 10 (500 on seeds 1, 2, 3, 5,
-/// 6, 8, 9; 184, 141, 241 on seeds 4, 7, 10: the greedy policy collapses between two
-/// evaluations even with the learning rate near 0). The issue's final ≥ 450 therefore does
-/// not hold for every seed and is not asserted; this test asserts what held on all ten:
-/// Gymnasium's solved threshold 475 reached at an evaluation. A random policy scores ~22.
+/// DQN on CartPole-v1, 150k steps, the preset (algorithms.md §21's settings with 3-step
+/// returns, a 256-256 network and the learning rate decayed to 0). Issue threshold: final
+/// evaluation mean ≥ 450. Seeds 1–30 (`delayrl train --algo dqn --env cartpole --seed S`) all
+/// ended at 500. With §21's settings as they stand, PyTorch's reference DQN and ours both end
+/// ≥ 450 on 22 of 30 seeds (README, "Presets"). A random policy scores ~22.
 #[test]
 fn dqn_solves_cartpole_within_150k_steps() {
     let s = train("dqn", "cartpole", 1, "dqn_cartpole");
     assert_eq!(s["steps"], 150_000);
     assert_eq!(s["evaluations"], 15);
-    let best = f(&s, "best_eval_mean");
-    assert!(best >= 475.0, "best evaluation {best} < 475: {s}");
+    let fin = f(&s, "final_eval_mean");
+    assert!(fin >= 450.0, "final evaluation {fin} < 450: {s}");
 }
 
 /// The default job (`delayrl` without arguments) is SAC on Pendulum-v1 for 20k steps, run in
 /// an empty folder as a new user would. Issue threshold: final evaluation ≥ −200. Seeds 1–5
-/// (`delayrl train --algo sac --env pendulum --seed S`): −180.6, −144.5, −98.9, −136.8,
-/// −156.9; a random policy scores about −1,230.
+/// (`delayrl train --algo sac --env pendulum --seed S`): −181.8, −141.5, −98.9, −135.7,
+/// −156.8; a random policy scores about −1,230.
 #[test]
 fn the_default_job_is_sac_learning_pendulum() {
     let cwd = run_dir("default_job");
@@ -98,7 +97,7 @@ fn the_default_job_is_sac_learning_pendulum() {
 }
 
 /// SAC (the preset: CleanRL defaults, 256-256, learning starts 5k) on the planar hopper,
-/// 30k steps. Seeds 1–6 reached a final evaluation of 407, 303, 867, 416, 305, 241 (at 20k,
+/// 30k steps. Seeds 1–6 reached a final evaluation of 407, 303, 867, 416, 305, 242 (at 20k,
 /// seed 5 was still at 145, so 20k was too short a budget to hold for every seed); the
 /// zero-action policy scores ~150 and a random one ~18, so 200 is an honest bar for "it learns
 /// to hop". The long run (`delayrl train --algo sac --env hopper --steps 300000 --seed 1`)
