@@ -7,6 +7,8 @@ pub mod elementwise;
 pub mod matmul;
 pub mod reduce;
 
+use std::cell::Cell;
+
 use pulp::{Arch, Simd, WithSimd};
 
 /// A loop nest to run compiled for the best instruction set `pulp` finds at run time
@@ -28,7 +30,25 @@ impl<K: Kernel> WithSimd for Dispatch<K> {
     }
 }
 
+thread_local! {
+    static BASELINE_ONLY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` with every hand-written kernel called on this thread compiled for baseline
+/// x86-64 instead of the best instruction set: the tests compare both builds bit for bit.
+pub fn with_baseline_kernels<R>(f: impl FnOnce() -> R) -> R {
+    let before = BASELINE_ONLY.replace(true);
+    let r = f();
+    BASELINE_ONLY.set(before);
+    r
+}
+
 /// Runs `kernel` on the best instruction set available.
 pub(crate) fn dispatch(kernel: impl Kernel) {
-    Arch::new().dispatch(Dispatch(kernel));
+    let arch = if BASELINE_ONLY.get() {
+        Arch::Scalar
+    } else {
+        Arch::new()
+    };
+    arch.dispatch(Dispatch(kernel));
 }

@@ -189,3 +189,42 @@ fn fused_attention_rejects_a_wrong_mask_shape_by_name() {
     let m = g.constant(Tensor::zeros([3, 3]));
     g.attention(x, x, x, 2, 1.0, Some(m));
 }
+
+/// The attention kernels run on the instruction set found at run time (AVX2 here) or on
+/// baseline x86-64; both builds must give the same bits, forward and backward, in f32 where
+/// the vector code runs. Shapes cover full 16-lane blocks and 4-row blocks and their tails.
+#[test]
+fn fused_attention_builds_agree_bit_for_bit() {
+    let mut r = rng(7600);
+    for (b, h, tq, tk, dh, mask) in [
+        (3, 4, 16, 16, 32, Mask::Causal),
+        (2, 3, 5, 7, 17, Mask::Padding),
+    ] {
+        let d = h * dh;
+        let to32 = |x: Tensor<f64>| Tensor::<f32>::from_fn(x.shape(), |i| x.data()[i] as f32);
+        let q = to32(uniform(&mut r, &[b, tq, d], -1.0, 1.0));
+        let k = to32(uniform(&mut r, &[b, tk, d], -1.0, 1.0));
+        let v = to32(uniform(&mut r, &[b, tk, d], -1.0, 1.0));
+        let cot = to32(uniform(&mut r, &[b, tq, d], -1.0, 1.0));
+        let m = mask_tensor(mask, b, h, tq, tk, 7700).map(to32);
+        let run = || {
+            let mut g = Graph::<f32>::new();
+            let (qv, kv, vv) = (g.input(q.clone()), g.input(k.clone()), g.input(v.clone()));
+            let mv = m.clone().map(|m| g.constant(m));
+            let out = g.attention(qv, kv, vv, h, 0.3, mv);
+            let values = g.data(out).to_vec();
+            let c = g.constant(cot.clone());
+            let prod = g.mul(out, c);
+            let loss = g.sum(prod);
+            let grads = g.backward(loss);
+            let grad = |x| grads.of_input(x).unwrap().data().to_vec();
+            (values, grad(qv), grad(kv), grad(vv))
+        };
+        let dispatched = run();
+        let baseline = autograd::kernels::with_baseline_kernels(run);
+        assert!(
+            dispatched == baseline,
+            "b{b} h{h} tq{tq} tk{tk} dh{dh}: builds differ"
+        );
+    }
+}
