@@ -14,7 +14,8 @@
 //! most of the unfused attention's time in per-call set-up), so these are direct loops. Each
 //! sum runs in one fixed order and the vector lanes only ever span the *other* index, so the
 //! AVX2 and the baseline build of a loop (chosen at run time by `pulp`) round identically:
-//! results are the same bit for bit on every machine path.
+//! results are the same bit for bit on every machine path (a gradient-check test runs both
+//! builds through `with_baseline_kernels` and compares them).
 
 use super::{Kernel, dispatch};
 use crate::Float;
