@@ -103,13 +103,16 @@ impl RunConfig {
                     ..OffPolicyConfig::default()
                 };
                 if base == "cartpole" {
-                    // §21's settings end >= 450 on only ~70% of seeds, in PyTorch as here
+                    // §21's settings end >= 450 on only ~2/3 of seeds, in PyTorch as here
                     // (22 of 30 at 100k steps): the greedy policy collapses between
                     // evaluations. 3-step returns (failure reaches the Q-values of earlier
-                    // states sooner) and a 256-256 network ended at 500 on all 30 seeds tried
-                    // (1-30); either alone: 9 and 8 of 10. README, "Presets".
+                    // states sooner) with a 256-256 network held on 39 of seeds 1-40; on seed
+                    // 36 the Q-values diverged past 1/(1 - γ) = 100 (to ~500). Clipping the
+                    // gradient norm at 1 instead of 10 keeps every update small enough: all
+                    // 50 seeds tried (1-50) end at >= 450 with mean Q <= 101. README, "Presets".
                     trainer.n_step = 3;
                     dqn.hidden = vec![256, 256];
+                    dqn.max_grad_norm = 1.0;
                 }
                 if base == "ib" {
                     // the Industrial Benchmark thesis (algorithms.md §19)
