@@ -437,42 +437,34 @@ fn backward_node<T: Float>(
                 }
                 _ => None,
             };
+            // dX (or a part's dXₚ) = dY·Wᵀ over the rows of W that multiply it
+            let mut input_grad = |target: Var, first_row: usize, width: usize| {
+                let (dst, fresh) = store.slot(target, shape(target));
+                let w_rows = &data(w)[first_row * d_out..(first_row + width) * d_out];
+                let w_rows_t = MatOperand::new(w_rows, width, d_out, true);
+                gemm(
+                    dst,
+                    !fresh,
+                    MatOperand::new(g, rows, d_out, false),
+                    w_rows_t,
+                    T::ONE,
+                );
+            };
             match concat_parts {
                 // x = [x₁ | x₂ | …] along its last axis and some part takes no gradient (a
-                // critic's observation next to its action): dxₚ = dY·Wₚᵀ from the rows Wₚ of
-                // the weight for the parts that need it, straight into their slots, and no
-                // product at all for the others
+                // critic's observation next to its action): each part that needs one gets
+                // dY·Wₚᵀ straight into its slot, and the others no product at all
                 Some(parts) if parts.iter().any(|&p| !need(Var(p))) => {
                     let mut first_row = 0;
                     for &p in parts {
-                        let part = Var(p);
-                        let sp = shape(part);
-                        let width = sp.last();
-                        if need(part) {
-                            let (dst, fresh) = store.slot(part, sp);
-                            let w_rows = &data(w)[first_row * d_out..(first_row + width) * d_out];
-                            gemm(
-                                dst,
-                                !fresh,
-                                MatOperand::new(g, rows, d_out, false),
-                                MatOperand::new(w_rows, width, d_out, true),
-                                T::ONE,
-                            );
+                        let width = shape(Var(p)).last();
+                        if need(Var(p)) {
+                            input_grad(Var(p), first_row, width);
                         }
                         first_row += width;
                     }
                 }
-                _ if need(x) => {
-                    let (dst, fresh) = store.slot(x, sx);
-                    let wt = MatOperand::new(data(w), d_in, d_out, true);
-                    gemm(
-                        dst,
-                        !fresh,
-                        MatOperand::new(g, rows, d_out, false),
-                        wt,
-                        T::ONE,
-                    );
-                }
+                _ if need(x) => input_grad(x, 0, d_in),
                 _ => {}
             }
             if need(w) {

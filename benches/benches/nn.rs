@@ -10,9 +10,9 @@
 //!     cargo bench -p delayrl-benches --bench nn [-- --repeats 15]
 
 use autograd::{Graph, Tensor};
-use delayrl_benches::{bench, repeats_arg, report};
+use delayrl_benches::{bench, encoder_block, repeats_arg, report};
 use nn::optim::{Adam, AdamConfig, Optimizer};
-use nn::{Activation, AttentionMask, BlockConfig, EncoderBlock, Mlp, MlpConfig};
+use nn::{AttentionMask, Mlp, MlpConfig};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
@@ -48,51 +48,28 @@ fn main() {
         );
         report(&s, json!({"net": name, "sizes": sizes, "batch": batch}));
     }
-    let (b, t, d, heads, ff) = (64, 16, 128, 4, 256);
-    let x = Tensor::<f32>::from_fn([b, t, d], |_| rng.random_range(-1.0..1.0));
-    let y = Tensor::<f32>::from_fn([b, t, d], |_| rng.random_range(-1.0..1.0));
-    let tok = (b * t) as f64;
-    let fwd_flops =
-        2.0 * tok * (4.0 * (d * d) as f64 + 2.0 * (d * ff) as f64) + 4.0 * tok * (t * d) as f64;
-    let mut post_ln_block = None;
-    for norm_first in [false, true] {
-        let cfg = BlockConfig {
-            dropout: 0.0,
-            activation: Activation::Relu,
-            norm_first,
-            ..BlockConfig::new(d, heads, ff)
-        };
-        let block: EncoderBlock = EncoderBlock::new(&cfg, &mut rng);
-        let layout = if norm_first { "pre_ln" } else { "post_ln" };
+    let x = encoder_block::random_input(&mut rng);
+    let y = encoder_block::random_input(&mut rng);
+    let post_ln = encoder_block::new(false, &mut rng);
+    let pre_ln = encoder_block::new(true, &mut rng);
+    for (layout, block, norm_first) in [("post_ln", &post_ln, false), ("pre_ln", &pre_ln, true)] {
         let s = bench(
             &format!("transformer_block_{layout}_fwd_bwd_f32"),
             repeats,
             0.3,
             || {
-                let mut g = Graph::new();
-                let xv = g.constant_ref(&x);
-                let out = block.forward(&mut g, xv, AttentionMask::none(), None);
-                let tv = g.constant_ref(&y);
-                let l = g.mse(out, tv);
-                std::hint::black_box(g.backward(l));
+                std::hint::black_box(encoder_block::fwd_bwd(block, &x, &y));
             },
         );
-        // post-LN: q/k/v need no input gradient; pre-LN: they do (LayerNorm sits before them)
-        let skipped = if norm_first {
-            0.0
-        } else {
-            2.0 * tok * 3.0 * (d * d) as f64
-        };
-        let fwd_bwd_flops = 3.0 * fwd_flops - skipped;
+        let flops = encoder_block::fwd_bwd_flops(norm_first);
         report(
             &s,
-            json!({"layout": layout, "batch": b, "seq": t, "d_model": d, "heads": heads, "ff": ff, "gflops": fwd_bwd_flops / (s.median_us * 1e-6) / 1e9}),
+            json!({"layout": layout, "batch": encoder_block::BATCH, "seq": encoder_block::SEQ,
+                   "d_model": encoder_block::D_MODEL, "heads": encoder_block::HEADS,
+                   "ff": encoder_block::FF, "gflops": flops / (s.median_us * 1e-6) / 1e9}),
         );
-        if !norm_first {
-            post_ln_block = Some(block);
-        }
     }
-    let block = post_ln_block.unwrap();
+    let block = &post_ln;
     let s = bench("transformer_block_fwd_inference_f32", repeats, 0.3, || {
         let mut g = Graph::inference();
         let xv = g.constant_ref(&x);

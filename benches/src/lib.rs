@@ -94,3 +94,56 @@ pub fn report(stats: &Stats, extra: serde_json::Value) {
     }
     println!("{v}");
 }
+
+/// The transformer-block workload of the nn issue and of ../shared/baselines/bench_transformer.py:
+/// one encoder block, seq 16, d_model 128, 4 heads, feed-forward 256, ReLU, dropout 0,
+/// batch 64, forward + backward of an MSE loss. Shared by the nn bench and `block_profile`.
+pub mod encoder_block {
+    use autograd::{Grads, Graph, Tensor};
+    use nn::{Activation, AttentionMask, BlockConfig, EncoderBlock};
+    use rand::{Rng, RngExt};
+
+    pub const BATCH: usize = 64;
+    pub const SEQ: usize = 16;
+    pub const D_MODEL: usize = 128;
+    pub const HEADS: usize = 4;
+    pub const FF: usize = 256;
+
+    /// The block; `norm_first: false` is PyTorch's (post-LN) layout.
+    pub fn new(norm_first: bool, rng: &mut impl Rng) -> EncoderBlock {
+        let cfg = BlockConfig {
+            dropout: 0.0,
+            activation: Activation::Relu,
+            norm_first,
+            ..BlockConfig::new(D_MODEL, HEADS, FF)
+        };
+        EncoderBlock::new(&cfg, rng)
+    }
+    /// A `[BATCH, SEQ, D_MODEL]` tensor of U(−1, 1) values (inputs and targets).
+    pub fn random_input(rng: &mut impl Rng) -> Tensor<f32> {
+        Tensor::from_fn([BATCH, SEQ, D_MODEL], |_| rng.random_range(-1.0..1.0))
+    }
+    /// Forward, MSE against `target`, backward: the timed step.
+    pub fn fwd_bwd(block: &EncoderBlock, x: &Tensor<f32>, target: &Tensor<f32>) -> Grads<f32> {
+        let mut g = Graph::new();
+        let xv = g.constant_ref(x);
+        let out = block.forward(&mut g, xv, AttentionMask::none(), None);
+        let tv = g.constant_ref(target);
+        let loss = g.mse(out, tv);
+        g.backward(loss)
+    }
+    /// Matmul FLOPs of one forward + backward. Post-LN: the input takes no gradient, so q/k/v
+    /// skip their input gradients (PyTorch's count); pre-LN: LayerNorm sits before them and
+    /// needs them.
+    pub fn fwd_bwd_flops(norm_first: bool) -> f64 {
+        let tok = (BATCH * SEQ) as f64;
+        let (d, ff, t) = (D_MODEL as f64, FF as f64, SEQ as f64);
+        let fwd = 2.0 * tok * (4.0 * d * d + 2.0 * d * ff) + 4.0 * tok * t * d;
+        let skipped = if norm_first {
+            0.0
+        } else {
+            2.0 * tok * 3.0 * d * d
+        };
+        3.0 * fwd - skipped
+    }
+}

@@ -96,20 +96,9 @@ pub fn biped_model(links: Links) -> Model {
         ..contact(name, body, a)
     };
     let hinge = |name, range, gains: (f64, f64)| Dof {
-        name,
         range: Some(range),
         damping: JOINT_DAMPING + gains.1,
-        armature: 0.0,
-        stiffness: 0.0,
-        springref: 0.0,
-        solref_limit: [0.02, 1.0],
-        solimp_limit: [0.9, 0.95, 0.001, 0.5, 2.0],
-        margin: 0.0,
-    };
-    let base_dof = |name| Dof {
-        range: None,
-        damping: 0.0,
-        ..hinge(name, (0.0, 0.0), (0.0, 0.0))
+        ..Dof::new(name)
     };
     let body = |name, parent, dof, sign, anchor: [f64; 2], mass, com: [f64; 2], inertia| Body {
         name,
@@ -132,7 +121,7 @@ pub fn biped_model(links: Links) -> Model {
         [0.0, h + 0.005],
         1.0e-4,
     )];
-    let mut dofs = vec![base_dof("rootx"), base_dof("rootz"), base_dof("rooty")];
+    let mut dofs = vec![Dof::new("rootx"), Dof::new("rootz"), Dof::new("rooty")];
     let mut capsules = vec![outline("trunk", 0, [0.0, h], [0.0, h + 0.01])];
     let mut contactless = vec![0];
     let foot = [0.0, FOOT_RADIUS];

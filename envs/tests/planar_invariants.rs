@@ -230,17 +230,6 @@ fn halfcheetah_static_equilibrium() {
 /// floor's friction μ, gravity tilted by `tilt` rad (a horizontal force on the x slide).
 fn sled(mu: f64, tilt: f64) -> Model {
     let (r, mass, g) = (0.05, 1.0, 9.81);
-    let dof = |name| Dof {
-        name,
-        range: None,
-        damping: 0.0,
-        armature: 0.0,
-        stiffness: 0.0,
-        springref: 0.0,
-        solref_limit: [0.02, 1.0],
-        solimp_limit: [0.9, 0.95, 0.001, 0.5, 2.0],
-        margin: 0.0,
-    };
     Model {
         name: "sled",
         bodies: vec![Body {
@@ -254,7 +243,7 @@ fn sled(mu: f64, tilt: f64) -> Model {
             com: [0.0, r],
             inertia: mass * (0.4f64.powi(2) / 12.0),
         }],
-        dofs: vec![dof("x"), dof("z"), dof("pitch")],
+        dofs: vec![Dof::new("x"), Dof::new("z"), Dof::new("pitch")],
         capsules: vec![Capsule {
             name: "sled",
             body: 0,

@@ -40,6 +40,25 @@ pub struct Dof {
     pub margin: f64,
 }
 
+impl Dof {
+    /// A dof with MuJoCo's joint defaults: no range, no damping, armature or spring, and the
+    /// default limit solver parameters (solref 0.02 1, solimp 0.9 0.95 0.001 0.5 2). The
+    /// three planar base dofs are exactly this; joints override what they set.
+    pub fn new(name: &'static str) -> Self {
+        Dof {
+            name,
+            range: None,
+            damping: 0.0,
+            armature: 0.0,
+            stiffness: 0.0,
+            springref: 0.0,
+            solref_limit: [0.02, 1.0],
+            solimp_limit: [0.9, 0.95, 0.001, 0.5, 2.0],
+            margin: 0.0,
+        }
+    }
+}
+
 /// A capsule (a segment swept by a sphere) fixed to a body: end points at the reference pose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Capsule {
