@@ -541,37 +541,16 @@ pub fn half_cheetah() -> Model {
         ],
         dofs: vec![
             Dof {
-                name: "rootx",
-                range: None,
-                damping: 0.0,
-                armature: 0.0,
-                stiffness: 0.0,
-                springref: 0.0,
-                solref_limit: [0.02, 1.0],
                 solimp_limit: [0.0, 0.8, 0.03, 0.5, 2.0],
-                margin: 0.0,
+                ..Dof::new("rootx")
             },
             Dof {
-                name: "rootz",
-                range: None,
-                damping: 0.0,
-                armature: 0.0,
-                stiffness: 0.0,
-                springref: 0.0,
-                solref_limit: [0.02, 1.0],
                 solimp_limit: [0.0, 0.8, 0.03, 0.5, 2.0],
-                margin: 0.0,
+                ..Dof::new("rootz")
             },
             Dof {
-                name: "rooty",
-                range: None,
-                damping: 0.0,
-                armature: 0.0,
-                stiffness: 0.0,
-                springref: 0.0,
-                solref_limit: [0.02, 1.0],
                 solimp_limit: [0.0, 0.8, 0.03, 0.5, 2.0],
-                margin: 0.0,
+                ..Dof::new("rooty")
             },
             Dof {
                 name: "bthigh",
