@@ -8,7 +8,7 @@
 //!   [`MultiHeadAttention`], [`EncoderBlock`] / [`TransformerEncoder`] (pre-LN), positional
 //!   encodings, [`GruCell`]; [`EnsembleLinear`] / [`EnsembleMlp`] for N members in one call.
 //! - Policy heads in [`heads`]: categorical, diagonal Gaussian, tanh-squashed Gaussian.
-//! - Initialisers ([`Init`]), optimisers ([`optim`]), save/load ([`serialize`]).
+//! - Initialisers ([`Init`]), optimisers ([`optim`]), save/load ([`serialize`]: checked JSON; [`tensor_file`]: `.safetensors`).
 #![forbid(unsafe_code)]
 
 pub mod attention;
@@ -25,6 +25,7 @@ pub mod module;
 pub mod optim;
 pub mod polyak;
 pub mod serialize;
+pub mod tensor_file;
 pub mod transformer;
 
 pub use attention::{AttentionMask, MultiHeadAttention};
@@ -42,4 +43,7 @@ pub use module::Module;
 pub use optim::{Adam, AdamConfig, LrSchedule, Optimizer, RmsProp, RmsPropConfig, Sgd, SgdConfig};
 pub use polyak::{hard_update, soft_update};
 pub use serialize::{load_json, load_module, save_json, save_module, write_atomic};
+pub use tensor_file::{
+    RawTensor, TensorFile, load_module_from, load_module_safetensors, save_module_safetensors,
+};
 pub use transformer::{BlockConfig, EncoderBlock, TransformerEncoder};

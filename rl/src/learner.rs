@@ -299,6 +299,10 @@ pub trait Learner {
     fn policy(&mut self) -> &mut dyn Policy;
     /// Loads only the policy's parameters from a checkpoint folder (render).
     fn load_policy(&mut self, dir: &Path) -> Result<(), RlError>;
+    /// The replay buffer, for loops that keep one (`dataset make --kind medium-replay`).
+    fn replay(&self) -> Option<&Replay> {
+        None
+    }
     /// Should the run folder's checkpoint and curves be rewritten at this evaluation? (Loops
     /// that evaluate very often thin them; the last evaluation always writes them.)
     fn checkpoint_due(&self) -> bool {

@@ -5,6 +5,7 @@
 pub mod algorithms;
 pub mod checkpoint;
 pub mod common;
+pub mod dataset;
 pub mod demo;
 pub mod error;
 pub mod learner;

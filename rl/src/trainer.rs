@@ -614,6 +614,10 @@ impl<A: OffPolicyLearner> Learner for Trainer<A> {
         self.agent.load(&dir.join("agent"))
     }
 
+    fn replay(&self) -> Option<&Replay> {
+        Some(&self.replay)
+    }
+
     fn firewall(&self) -> String {
         match &self.privileged {
             None => "on".into(),

@@ -20,89 +20,10 @@ use std::time::{Duration, Instant};
 
 mod common;
 use common::grid::*;
+use common::tail;
 
 /// The Ray release the test installs (wheels for CPython 3.9–3.13 on x86_64 and aarch64).
 const RAY: &str = "ray==2.61.0";
-
-fn target_dir() -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .parent()
-        .expect("CARGO_TARGET_TMPDIR is <target>/tmp")
-        .to_path_buf()
-}
-
-fn tail(text: &str, lines: usize) -> String {
-    let all: Vec<&str> = text.lines().collect();
-    all[all.len().saturating_sub(lines)..].join("\n")
-}
-
-/// `target/venv-ray` with Ray installed: created only when missing (a stamp file marks a
-/// finished install, so an interrupted one is redone).
-fn ray_venv() -> PathBuf {
-    let venv = target_dir().join("venv-ray");
-    let stamp = venv.join(format!(".installed-{RAY}"));
-    if stamp.is_file() && venv.join("bin/ray").is_file() {
-        return venv;
-    }
-    let _ = fs::remove_dir_all(&venv);
-    let t = Instant::now();
-    eprintln!("ray_grid: installing {RAY} into {} (once)", venv.display());
-    let out = Command::new("python3")
-        .args(["-m", "venv", venv.to_str().unwrap()])
-        .output()
-        .unwrap_or_else(|e| panic!("ray_grid needs python3 (with venv) on PATH: {e}"));
-    assert!(
-        out.status.success(),
-        "python3 -m venv {} failed (on Debian: apt-get install python3-venv):\n{}",
-        venv.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let out = Command::new(venv.join("bin/python"))
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-        ])
-        .args(["--retries", "2", "--timeout", "30", RAY])
-        .output()
-        .expect("run pip");
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let offline = [
-            "NewConnectionError",
-            "Temporary failure in name resolution",
-            "Network is unreachable",
-            "Connection refused",
-            "ConnectTimeout",
-            "ReadTimeout",
-            "timed out",
-            "ProxyError",
-            "SSLError",
-            "No matching distribution found",
-            "Could not find a version",
-        ]
-        .iter()
-        .any(|n| err.contains(n));
-        let _ = fs::remove_dir_all(&venv);
-        if offline {
-            panic!(
-                "ray_grid: pip cannot reach PyPI to install {RAY}: this test needs network access to https://pypi.org \
-                 on its first run (or a venv made by hand: python3 -m venv {v} && {v}/bin/pip install {RAY}).\npip said:\n{}",
-                tail(&err, 15),
-                v = venv.display()
-            );
-        }
-        panic!("ray_grid: pip install {RAY} failed:\n{}", tail(&err, 30));
-    }
-    fs::write(&stamp, "").unwrap();
-    eprintln!(
-        "ray_grid: {RAY} installed in {:.0} s",
-        t.elapsed().as_secs_f64()
-    );
-    venv
-}
 
 fn free_port() -> TcpListener {
     TcpListener::bind("127.0.0.1:0").unwrap()
@@ -250,7 +171,7 @@ impl Drop for Cluster {
 #[test]
 fn ray_grid_gives_the_single_process_tables() {
     let t = Instant::now();
-    let venv = ray_venv();
+    let venv = common::python_venv("venv-ray", &[RAY]);
     let installed = t.elapsed();
     let dir = scratch("ray_grid", "toy");
     // the single-process run, while the cluster starts

@@ -81,6 +81,11 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Offline datasets in D4RL's layout (.safetensors): record one, or describe one.
+    Dataset {
+        #[command(subcommand)]
+        action: DatasetCommand,
+    },
     /// Train a small MLP on sin(x) with the autograd engine and print the loss.
     Demo {
         #[arg(long, default_value_t = 0)]
@@ -177,6 +182,123 @@ struct TrainArgs {
     /// No progress bar or per-evaluation lines.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Record a dataset with D4RL's recipe (docs/datasets.md): random (uniform policy),
+    /// medium / expert (a run's policy with its own noise), medium-replay (a run's replay),
+    /// medium-expert (two files concatenated).
+    Make {
+        #[arg(long, value_enum)]
+        kind: KindArg,
+        /// Environment spec, delay-free (random: required; otherwise the run's env).
+        #[arg(long)]
+        env: Option<String>,
+        /// A `delayrl train` run folder (medium, expert, medium-replay).
+        #[arg(long)]
+        run: Option<PathBuf>,
+        /// The expert run whose final evaluation is recorded as the expert return (an
+        /// expert dataset's own --run by default).
+        #[arg(long)]
+        expert_run: Option<PathBuf>,
+        /// medium-expert: the medium file, then the expert file.
+        #[arg(long)]
+        from: Vec<PathBuf>,
+        /// Transitions to record (random, medium, expert).
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The .safetensors file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace --out if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Print a dataset's shape, episodes, return statistics and recorded references.
+    Info {
+        file: PathBuf,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum KindArg {
+    Random,
+    Medium,
+    MediumReplay,
+    Expert,
+    MediumExpert,
+}
+
+/// `dataset make`: check, record, then write atomically.
+fn dataset_make(
+    args: rl::dataset::MakeArgs,
+    out: &std::path::Path,
+    force: bool,
+) -> Result<String, RlError> {
+    if out.exists() && !force {
+        return Err(RlError::config(format!(
+            "--out {}: exists (use --force to replace it)",
+            out.display()
+        )));
+    }
+    if out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        return Err(RlError::config(format!(
+            "--out {}: a dataset file is named *.safetensors",
+            out.display()
+        )));
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty())
+        && !dir.is_dir()
+    {
+        return Err(RlError::config(format!(
+            "--out {}: folder {} does not exist",
+            out.display(),
+            dir.display()
+        )));
+    }
+    let data = rl::dataset::make(&args)?;
+    data.save(out)?;
+    Ok(dataset_text(&data, &out.display().to_string()))
+}
+
+fn dataset_text(d: &rl::dataset::Dataset, name: &str) -> String {
+    let r = d.returns();
+    let terminals = d.terminals.iter().filter(|&&t| t).count();
+    let timeouts = d.timeouts.iter().filter(|&&t| t).count();
+    let mut s = format!(
+        "{name}: {} dataset of {} ({})\n  {} transitions, |S| = {}, |A| = {}; {} episodes ({terminals} terminal, {timeouts} timeouts)\n  episode return {:.1} ± {:.1} (min {:.1}, max {:.1}), mean length {:.1}",
+        d.info.kind,
+        d.info.env,
+        d.info.source,
+        d.len(),
+        d.obs_dim,
+        d.act_dim,
+        r.episodes,
+        r.mean,
+        r.std,
+        r.min,
+        r.max,
+        r.mean_length
+    );
+    match (d.info.random_return, d.info.expert_return) {
+        (Some(lo), Some(hi)) => {
+            s += &format!(
+                "\n  references: random {lo:.1}, expert {hi:.1}; the data's normalised score {:.1}",
+                d.normalised_score(r.mean).unwrap_or(f64::NAN)
+            )
+        }
+        (Some(lo), None) => {
+            s += &format!("\n  references: random {lo:.1}, no expert return recorded")
+        }
+        _ => s += "\n  no reference returns recorded",
+    }
+    s
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -482,6 +604,65 @@ fn main() -> ExitCode {
             rl::demo::sin_regression(seed, steps as usize, |l| println!("{l}"));
             ExitCode::SUCCESS
         }
+        Command::Dataset { action } => match action {
+            DatasetCommand::Make {
+                kind,
+                env,
+                run,
+                expert_run,
+                from,
+                steps,
+                seed,
+                out,
+                force,
+            } => {
+                let kind = match kind {
+                    KindArg::Random => rl::dataset::Kind::Random,
+                    KindArg::Medium => rl::dataset::Kind::Medium,
+                    KindArg::MediumReplay => rl::dataset::Kind::MediumReplay,
+                    KindArg::Expert => rl::dataset::Kind::Expert,
+                    KindArg::MediumExpert => rl::dataset::Kind::MediumExpert,
+                };
+                let args = rl::dataset::MakeArgs {
+                    kind,
+                    env,
+                    run,
+                    expert_run,
+                    from,
+                    steps: steps as usize,
+                    seed,
+                };
+                match dataset_make(args, &out, force) {
+                    Ok(text) => {
+                        println!("{text}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(e),
+                }
+            }
+            DatasetCommand::Info { file, json } => match rl::dataset::Dataset::load(&file) {
+                Ok(d) if json => {
+                    let v = serde_json::json!({
+                        "file": file.display().to_string(),
+                        "info": d.info,
+                        "transitions": d.len(),
+                        "obs_dim": d.obs_dim,
+                        "act_dim": d.act_dim,
+                        "terminals": d.terminals.iter().filter(|&&t| t).count(),
+                        "timeouts": d.timeouts.iter().filter(|&&t| t).count(),
+                        "returns": d.returns(),
+                        "normalised_score": d.normalised_score(d.returns().mean),
+                    });
+                    println!("{v}");
+                    ExitCode::SUCCESS
+                }
+                Ok(d) => {
+                    println!("{}", dataset_text(&d, &file.display().to_string()));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(e),
+            },
+        },
         Command::List => {
             println!("algorithms (delayrl train --algo NAME):");
             for a in rl::registry::ALGORITHMS {

@@ -257,6 +257,19 @@ impl Batch {
     }
 }
 
+/// One stored row as a true transition (`Replay::export_rows`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExportedRow<'a> {
+    pub state: &'a [f32],
+    pub action: &'a [f32],
+    pub reward: f32,
+    pub next_state: &'a [f32],
+    pub terminated: bool,
+    pub truncated: bool,
+    /// The first row of its episode (or the oldest row kept).
+    pub start: bool,
+}
+
 /// Sampled sub-trajectories (DC/AC): x_0 … x_K, a_0 … a_{K−1} and the rewards r_1 … r_K
 /// received after them; past a window's end its last view (and zero rewards) repeat.
 #[derive(Clone, Debug)]
@@ -984,6 +997,31 @@ impl Replay {
         (self.oldest()..self.written)
             .map(|l| self.slot(l))
             .collect()
+    }
+    /// Every stored row, oldest first, as true transitions (`dataset make --kind
+    /// medium-replay`): (state, stored action, reward, next state, terminated, truncated,
+    /// episode start). A row is an episode start when it is its episode's first row or the
+    /// oldest row kept; the newest row of a still open episode is marked truncated (the
+    /// recording stops there).
+    pub fn export_rows(&self) -> Vec<ExportedRow<'_>> {
+        let (sd, ad) = (self.cfg.state_dim, self.cfg.action.stored_dim());
+        let mut out: Vec<ExportedRow> = Vec::with_capacity(self.len);
+        for l in self.oldest()..self.written {
+            let slot = self.slot(l);
+            let e = self.episode(self.episode_of[slot]);
+            let f = self.flags[slot];
+            let open_end = !e.ended && l == e.last();
+            out.push(ExportedRow {
+                state: &self.states[slot * sd..(slot + 1) * sd],
+                action: &self.actions[slot * ad..(slot + 1) * ad],
+                reward: self.rewards[slot],
+                next_state: &self.next_states[slot * sd..(slot + 1) * sd],
+                terminated: f & TERMINATED != 0,
+                truncated: f & TRUNCATED != 0 || open_end,
+                start: l == e.first || l == self.oldest(),
+            });
+        }
+        out
     }
     /// Can a sample start at `slot` now?
     pub fn is_available(&self, slot: usize) -> bool {
