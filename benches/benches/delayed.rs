@@ -64,6 +64,7 @@ fn filled_replay(
             action_delay: 0,
         },
         n_step: 1,
+        n_step_uniform: false,
         gamma: 0.99,
         columns,
         prioritized: None,
@@ -91,6 +92,8 @@ fn filled_replay(
                 sampleable: true,
                 delays: [0; 3],
                 next_delays: [0; 3],
+                features: &[],
+                next_features: &[],
             });
         }
         replay.end_episode();

@@ -173,6 +173,7 @@ pub fn random_batches(
             action_delay: 0,
         },
         n_step: 1,
+        n_step_uniform: false,
         gamma: 0.99,
         columns,
         prioritized: None,
@@ -202,6 +203,8 @@ pub fn random_batches(
                     sampleable: true,
                     delays: [0; 3],
                     next_delays: [0; 3],
+                    features: &[],
+                    next_features: &[],
                 });
             }
             replay.end_episode();

@@ -98,6 +98,12 @@ pub trait OffPolicyLearner: Policy {
         let td = self.learn(&batch, ctx, rng);
         replay.update_priorities(&batch.slots, &td);
     }
+    /// With `Columns::features`: the features the replay stores for the decision at `view`
+    /// (a frozen belief's forecast ŝ_t), computed from the view alone. The loop calls it
+    /// once per decision, warm-up steps included, right after the view arrives.
+    fn features(&mut self, _view: &AgentView) -> Vec<f32> {
+        Vec::new()
+    }
     /// Called after every env step (hard target copies and the like); `episode_ended` after
     /// the step that ended an episode (`clock.episode` already counts it).
     fn after_step(&mut self, _clock: Clock, _episode_ended: bool) {}
@@ -154,6 +160,9 @@ impl<T: OffPolicyLearner + ?Sized> OffPolicyLearner for Box<T> {
     }
     fn update(&mut self, replay: &mut Replay, ctx: UpdateContext, rng: &mut Xoshiro256PlusPlus) {
         (**self).update(replay, ctx, rng)
+    }
+    fn features(&mut self, view: &AgentView) -> Vec<f32> {
+        (**self).features(view)
     }
     fn after_step(&mut self, clock: Clock, episode_ended: bool) {
         (**self).after_step(clock, episode_ended)

@@ -22,6 +22,7 @@
 //! env's mid-episode state is restored by resetting with the episode's seed and replaying
 //! the episode's actions.
 
+use std::collections::VecDeque;
 use std::path::Path;
 
 use envs::{
@@ -75,6 +76,9 @@ pub struct OffPolicyConfig {
     pub updates_per_step: u64,
     pub buffer_size: usize,
     pub n_step: usize,
+    /// Each sample's length m drawn uniformly from 1..=n_step (DFBT-SAC's multi-step
+    /// bootstrapping, algorithms.md §14) instead of m = n_step.
+    pub n_step_uniform: bool,
     /// Prioritised replay (absent: uniform).
     pub per: Option<PerConfig>,
     pub eval_every: u64,
@@ -107,6 +111,7 @@ impl Default for OffPolicyConfig {
             updates_per_step: 1,
             buffer_size: 100_000,
             n_step: 1,
+            n_step_uniform: false,
             per: None,
             eval_every: 10_000,
             eval_episodes: 10,
@@ -215,6 +220,7 @@ impl LoopEnv {
 fn hindsight_row<'a>(
     h: &'a HindsightTransition,
     action: &'a [f32],
+    features: (&'a [f32], &'a [f32]),
     cfg: &OffPolicyConfig,
 ) -> Row<'a> {
     Row {
@@ -227,6 +233,8 @@ fn hindsight_row<'a>(
         sampleable: h.source == Source::Agent,
         delays: [0; 3],
         next_delays: [0; 3],
+        features: features.0,
+        next_features: features.1,
     }
 }
 
@@ -247,6 +255,10 @@ struct LoopState {
     evals: Vec<Evaluation>,
     /// Per metric of the learner: (name, sum, count) since the last evaluation.
     metric_sums: MetricSums,
+    /// `Columns::features`: the features of the decisions whose rows the delay layer has
+    /// not released yet, oldest first (the newest is the current view's).
+    #[serde(default)]
+    pending_features: VecDeque<Vec<f32>>,
 }
 
 const TRAINER_FORMAT: &str = "delayrl-trainer";
@@ -294,6 +306,11 @@ impl<A: OffPolicyLearner> Trainer<A> {
                 ));
             }
         };
+        if agent.columns().features.is_some() && matches!(env, LoopEnv::Random(_)) {
+            return Err(RlError::config(
+                "this algorithm stores per-decision features (a belief's forecast), which needs the constant or i.i.d. delay layer, not stochastic=monotone",
+            ));
+        }
         if privileged.is_some() && matches!(env, LoopEnv::Random(_)) {
             return Err(RlError::config(
                 "trainer.privileged_acting: privileged acting needs the constant-delay layer",
@@ -305,6 +322,7 @@ impl<A: OffPolicyLearner> Trainer<A> {
             action: agent.action_coding(),
             layout: env.layout(),
             n_step: cfg.n_step,
+            n_step_uniform: cfg.n_step_uniform,
             gamma: agent.gamma(),
             columns: agent.columns(),
             prioritized: cfg.per.as_ref().map(|p| (p.alpha, p.priority)),
@@ -318,6 +336,7 @@ impl<A: OffPolicyLearner> Trainer<A> {
             rng: Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x007E_570F_C0DE),
             evals: Vec::new(),
             metric_sums: MetricSums::default(),
+            pending_features: VecDeque::new(),
         };
         let mut t = Trainer {
             spec: spec.clone(),
@@ -353,9 +372,17 @@ impl<A: OffPolicyLearner> Trainer<A> {
                     let (starts, masked) = env.start_actions();
                     self.replay.begin_episode(starts, masked);
                     let coding = self.agent.action_coding();
+                    // rows released at reset are warm-up steps, not decisions
+                    let zeros = vec![0.0; self.agent.columns().features.unwrap_or(0)];
                     for h in &released {
                         let a = coding.store(&h.action);
-                        self.replay.push(&hindsight_row(h, &a, &self.cfg));
+                        self.replay
+                            .push(&hindsight_row(h, &a, (&zeros, &zeros), &self.cfg));
+                    }
+                    if self.agent.columns().features.is_some() {
+                        let f = self.agent.features(&view);
+                        self.state.pending_features.clear();
+                        self.state.pending_features.push_back(f);
                     }
                 }
                 view
@@ -406,9 +433,30 @@ impl<A: OffPolicyLearner> Trainer<A> {
         let (next_view, reward, done) = match &mut self.env {
             LoopEnv::Constant(env) => {
                 let s = env.step(&a)?;
+                let width = self.agent.columns().features;
+                if width.is_some() {
+                    // the next decision's features first: a row's f_{d+1} may be that view's
+                    let f = self.agent.features(&s.view);
+                    self.state.pending_features.push_back(f);
+                }
                 if let Some(h) = &s.hindsight {
                     let stored = coding.store(&h.action);
-                    self.replay.push(&hindsight_row(h, &stored, &self.cfg));
+                    let pending = &mut self.state.pending_features;
+                    let zeros = vec![0.0; width.unwrap_or(0)];
+                    // a decision's row: its features leave the queue, the next one's are
+                    // the queue's front
+                    let f = match (width, h.source) {
+                        (Some(_), Source::Agent) => pending.pop_front().expect("queued at acting"),
+                        _ => zeros.clone(),
+                    };
+                    let f_next = match (width, h.source) {
+                        (Some(_), Source::Agent) => {
+                            pending.front().expect("queued at acting").clone()
+                        }
+                        _ => zeros,
+                    };
+                    self.replay
+                        .push(&hindsight_row(h, &stored, (&f, &f_next), &self.cfg));
                 }
                 (s.view, s.reward, s.terminated || s.truncated)
             }
@@ -425,6 +473,8 @@ impl<A: OffPolicyLearner> Trainer<A> {
                     sampleable: true,
                     delays: view_delays(&self.view),
                     next_delays: view_delays(&s.view),
+                    features: &[],
+                    next_features: &[],
                 });
                 (s.view, s.reward, s.terminated || s.truncated)
             }

@@ -80,6 +80,8 @@ impl Sample {
             delays: None,
             next_delays: None,
             masks: None,
+            features: None,
+            next_features: None,
         }
     }
     fn bootstrap(&self) -> f32 {

@@ -88,6 +88,7 @@ fn probe_run(
             aux_view: tau,
             bootstrap: None,
             window: None,
+            features: None,
         },
         seen: Vec::new(),
     };
@@ -321,6 +322,7 @@ fn plain_replay(
             action_delay: 0,
         },
         n_step,
+        n_step_uniform: false,
         gamma: 0.9,
         columns: Columns {
             view: true,
@@ -354,6 +356,8 @@ fn push_episode(
             sampleable: true,
             delays: [0; 3],
             next_delays: [0; 3],
+            features: &[],
+            next_features: &[],
         });
     }
     r.end_episode();
@@ -423,6 +427,8 @@ fn an_open_episode_offers_only_complete_windows_and_eviction_respects_view_histo
             sampleable: true,
             delays: [0; 3],
             next_delays: [0; 3],
+            features: &[],
+            next_features: &[],
         });
     }
     assert_eq!(r.available(), 3);
@@ -627,6 +633,7 @@ fn bytes_per_row_do_not_depend_on_the_delay() {
                 action_delay: 0,
             },
             n_step: 1,
+            n_step_uniform: false,
             gamma: 0.99,
             columns: Columns {
                 view: true,
@@ -640,4 +647,132 @@ fn bytes_per_row_do_not_depend_on_the_delay() {
     };
     assert_eq!(per_row(5), per_row(128));
     assert!(per_row(128) < 200, "{} bytes", per_row(128));
+}
+
+/// A learner whose per-decision features are its view itself (`AgentView::augmented`): any
+/// misalignment between a row and the decision whose features it carries shows up as a
+/// feature row that differs from the view the replay rebuilds for that row.
+struct FeatureProbe {
+    space: envs::Space,
+    width: usize,
+}
+
+impl Policy for FeatureProbe {
+    fn act(&mut self, _: &AgentView, _: Mode, _: Clock, rng: &mut Xoshiro256PlusPlus) -> Action {
+        self.space.sample(rng)
+    }
+}
+
+impl OffPolicyLearner for FeatureProbe {
+    fn columns(&self) -> Columns {
+        Columns {
+            view: true,
+            features: Some(self.width),
+            ..Columns::default()
+        }
+    }
+    fn action_coding(&self) -> ActionCoding {
+        match &self.space {
+            envs::Space::Discrete(n) => ActionCoding::Discrete { n: *n },
+            envs::Space::Box { low, .. } => ActionCoding::Continuous { dim: low.len() },
+        }
+    }
+    fn gamma(&self) -> f64 {
+        0.5
+    }
+    fn batch_size(&self) -> usize {
+        usize::MAX
+    }
+    fn features(&mut self, view: &AgentView) -> Vec<f32> {
+        view.augmented()
+    }
+    fn learn(&mut self, _: &Batch, _: UpdateContext, _: &mut Xoshiro256PlusPlus) -> Vec<f64> {
+        unreachable!()
+    }
+    fn save(&self, _: &Path) -> Result<(), RlError> {
+        Ok(())
+    }
+    fn load(&mut self, _: &Path) -> Result<(), RlError> {
+        Ok(())
+    }
+}
+
+/// The features column carries f_d of each row's own decision and f_{d+m} of the decision
+/// m rows later (the terminal view at an episode's end), for observation and action delays,
+/// every start policy and i.i.d. staleness; with `n_step_uniform` the lengths m are uniform
+/// over 1..=n; and the column survives a checkpoint round trip.
+#[test]
+fn features_column_pairs_each_row_with_its_own_decision() {
+    let cases = [
+        ("pendulum:max_steps=40,delay=0", 3, false),
+        ("pendulum:max_steps=40,delay=5,start=masked", 4, true),
+        ("cartpole:max_steps=60,delay=3,action_delay=2", 2, false),
+        ("acrobot:max_steps=45,delay=4,start=noop", 3, true),
+        (
+            "pendulum:max_steps=35,delay=6,stochastic=iid,start=masked",
+            5,
+            true,
+        ),
+    ];
+    for (spec_text, n, uniform) in cases {
+        let spec = EnvSpec::parse(spec_text).unwrap();
+        let space = spec.build_env().unwrap().action_space();
+        let width = rl::trainer::agent_dims(&spec).unwrap().view_dim;
+        let cfg = OffPolicyConfig {
+            total_steps: 2_000,
+            random_steps: 0,
+            update_after: u64::MAX,
+            buffer_size: 100_000,
+            n_step: n,
+            n_step_uniform: uniform,
+            eval_every: u64::MAX,
+            eval_episodes: 1,
+            seed: 3,
+            ..Default::default()
+        };
+        let mut t = Trainer::new(&spec, FeatureProbe { space, width }, &cfg).unwrap();
+        t.run_until(1_999, &mut |_, _| Ok(())).unwrap();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+        let mut replay_copy = {
+            let dir = std::env::temp_dir().join(format!("features-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let p = dir.join("replay.bin");
+            t.replay().save(&p).unwrap();
+            let mut r = Replay::new(t.replay().config().clone());
+            r.restore(&p).unwrap();
+            r
+        };
+        let batch = replay_copy.sample(4_000, &mut rng);
+        let (v, nv) = (batch.view(), batch.next_view());
+        let (f, nf) = (batch.features(), batch.next_features());
+        assert!(
+            v.data() == f.data(),
+            "{spec_text}: f_d is not the view of d"
+        );
+        assert!(
+            nv.data() == nf.data(),
+            "{spec_text}: f_(d+m) is not the view of d+m"
+        );
+        // the lengths: γ^m with γ = 1/2
+        let mut counts = vec![0usize; n + 1];
+        for &g in batch.discounts.data() {
+            let m = (-(g as f64).log2()).round() as usize;
+            counts[m] += 1;
+        }
+        if uniform {
+            // episode ends shorten a few windows; otherwise each m in 1..=n has ~1/n
+            for (m, &c) in counts.iter().enumerate().skip(1) {
+                let share = c as f64 / 4_000.0;
+                assert!(
+                    (share - 1.0 / n as f64).abs() < 0.05,
+                    "{spec_text}: m = {m} in {share:.3} of samples ({counts:?})"
+                );
+            }
+        } else {
+            assert!(
+                counts[n] > 3_500,
+                "{spec_text}: fixed n, lengths {counts:?}"
+            );
+        }
+    }
 }

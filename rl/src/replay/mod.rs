@@ -143,6 +143,11 @@ pub struct Columns {
     /// DC/AC's sub-trajectories of K consecutive rows (`Replay::sample_windows`): a row can
     /// start a sample once K rows follow it in its episode (or the episode has ended).
     pub window: Option<usize>,
+    /// Features of this width that the learner computed from the view of each decision when
+    /// it acted (a frozen belief's forecast ŝ_d: DFBT-SAC, D-SAC), stored with the row, and
+    /// those of the next decision: a sample gets f_d and f_{d+m}.
+    #[serde(default)]
+    pub features: Option<usize>,
 }
 
 /// Prioritised replay's priority of a sample.
@@ -165,6 +170,11 @@ pub struct ReplayConfig {
     pub action: ActionCoding,
     pub layout: ViewLayout,
     pub n_step: usize,
+    /// Draw each sample's length m uniformly from 1..=n instead of m = n (DFBT-SAC's
+    /// multi-step bootstrapping, algorithms.md §14: every start stores windows of lengths
+    /// 1..n, which uniform sampling over (start, length) is).
+    #[serde(default)]
+    pub n_step_uniform: bool,
     pub gamma: f64,
     pub columns: Columns,
     /// Prioritised sampling: α and the priority rule (None: uniform).
@@ -189,6 +199,10 @@ pub struct Row<'a> {
     /// Random layout: the (α, κ, β) of this step's view and of the next one.
     pub delays: [u16; 3],
     pub next_delays: [u16; 3],
+    /// With `Columns::features`: the features of this row's decision and of the next one
+    /// (empty otherwise).
+    pub features: &'a [f32],
+    pub next_features: &'a [f32],
 }
 
 /// A sampled batch: the columns the learner declared, as tensors with one row per sample.
@@ -217,6 +231,9 @@ pub struct Batch {
     pub next_delays: Option<Vec<[u16; 3]>>,
     /// Bootstrap masks `[B, members]` of 0/1.
     pub masks: Option<Tensor>,
+    /// `Columns::features`: f_d and f_{d+m} `[B, width]`.
+    pub features: Option<Tensor>,
+    pub next_features: Option<Tensor>,
 }
 
 macro_rules! column {
@@ -241,6 +258,8 @@ impl Batch {
     column!(next_state, "next true state");
     column!(aux_view, "auxiliary view");
     column!(next_aux_view, "next auxiliary view");
+    column!(features, "features column");
+    column!(next_features, "next features column");
     pub fn len(&self) -> usize {
         self.slots.len()
     }
@@ -337,6 +356,9 @@ pub struct Replay {
     next_delays: Vec<u16>,
     /// Bootstrap masks only.
     masks: Vec<u64>,
+    /// Features only: f_d and f_{d+1} per row.
+    features: Vec<f32>,
+    next_features: Vec<f32>,
     /// Rows ever written; the oldest kept row is `written − len`.
     written: u64,
     len: usize,
@@ -385,6 +407,8 @@ impl Replay {
             } else {
                 Vec::new()
             },
+            features: vec![0.0; c * cfg.columns.features.unwrap_or(0)],
+            next_features: vec![0.0; c * cfg.columns.features.unwrap_or(0)],
             written: 0,
             len: 0,
             episodes: VecDeque::new(),
@@ -424,6 +448,7 @@ impl Replay {
             + 8 * self.episode_of.len()
             + 2 * (self.delays.len() + self.next_delays.len())
             + 8 * self.masks.len()
+            + 4 * (self.features.len() + self.next_features.len())
             + self.per.as_ref().map_or(0, |p| 8 * p.raw.len() + 16 * c);
         per_row / c
     }
@@ -544,6 +569,16 @@ impl Replay {
             self.delays[3 * slot..3 * slot + 3].copy_from_slice(&row.delays);
             self.next_delays[3 * slot..3 * slot + 3].copy_from_slice(&row.next_delays);
         }
+        if let Some(w) = self.cfg.columns.features {
+            assert!(
+                row.features.len() == w && row.next_features.len() == w,
+                "Replay::push: {} / {} feature values, the features column is {w} wide",
+                row.features.len(),
+                row.next_features.len()
+            );
+            self.features[slot * w..(slot + 1) * w].copy_from_slice(row.features);
+            self.next_features[slot * w..(slot + 1) * w].copy_from_slice(row.next_features);
+        }
         if let Some(m) = self.cfg.columns.bootstrap {
             let mut bits = 0u64;
             for i in 0..m.members {
@@ -663,7 +698,12 @@ impl Replay {
                 (slots, Some(w))
             }
         };
-        let mut b = self.gather(&slots);
+        let lengths = self.cfg.n_step_uniform.then(|| {
+            (0..slots.len())
+                .map(|_| 1 + rng.random_range(0..self.cfg.n_step as u64))
+                .collect::<Vec<_>>()
+        });
+        let mut b = self.gather_lengths(&slots, lengths.as_deref());
         b.weights = weights;
         b
     }
@@ -829,6 +869,12 @@ impl Replay {
     /// The samples starting at `slots`, with the declared columns.
     #[track_caller]
     pub fn gather(&self, slots: &[usize]) -> Batch {
+        self.gather_lengths(slots, None)
+    }
+
+    /// As `gather`, each sample at most `lengths[i]` rows long (else n).
+    #[track_caller]
+    fn gather_lengths(&self, slots: &[usize], lengths: Option<&[u64]>) -> Batch {
         let b = slots.len();
         let cols = self.cfg.columns;
         let (sd, ad) = (self.cfg.state_dim, self.cfg.action.stored_dim());
@@ -855,8 +901,11 @@ impl Replay {
         let random = matches!(self.cfg.layout, ViewLayout::Random { .. });
         let (mut delays, mut next_delays) = (Vec::new(), Vec::new());
         let mut masks = Vec::new();
+        let fw = cols.features.unwrap_or(0);
+        let (mut feats, mut next_feats) = (cap_of(fw > 0, fw), cap_of(fw > 0, fw));
         let delta = self.cfg.layout.actions_in_view();
-        for &slot in slots {
+        for (i, &slot) in slots.iter().enumerate() {
+            let n = lengths.map_or(n, |ls| ls[i]);
             // the logical index of this slot
             let base = oldest - oldest % cap + slot as u64;
             let l = if base < oldest { base + cap } else { base };
@@ -899,6 +948,10 @@ impl Replay {
                 let bits = self.masks[slot];
                 masks.extend((0..bm.members).map(|i| ((bits >> i) & 1) as f32));
             }
+            if fw > 0 {
+                feats.extend_from_slice(&self.features[slot * fw..(slot + 1) * fw]);
+                next_feats.extend_from_slice(&self.next_features[end * fw..(end + 1) * fw]);
+            }
         }
         let t = |v: Vec<f32>, w: usize| Tensor::from_vec([b, w], v);
         Batch {
@@ -921,6 +974,10 @@ impl Replay {
             masks: cols
                 .bootstrap
                 .map(|bm| t(std::mem::take(&mut masks), bm.members)),
+            features: cols.features.map(|_| t(std::mem::take(&mut feats), fw)),
+            next_features: cols
+                .features
+                .map(|_| t(std::mem::take(&mut next_feats), fw)),
         }
     }
 
@@ -1074,6 +1131,10 @@ impl Replay {
             ar.put_u16("delays", &tri(&self.delays));
             ar.put_u16("next_delays", &tri(&self.next_delays));
         }
+        if let Some(w) = self.cfg.columns.features {
+            ar.put_f32("features", &rows(&self.features, w));
+            ar.put_f32("next_features", &rows(&self.next_features, w));
+        }
         if !self.masks.is_empty() {
             ar.put_u64(
                 "masks",
@@ -1156,6 +1217,14 @@ impl Replay {
                 r.delays[3 * s..3 * s + 3].copy_from_slice(&d[3 * k..3 * k + 3]);
                 r.next_delays[3 * s..3 * s + 3].copy_from_slice(&nd[3 * k..3 * k + 3]);
             }
+        }
+        if let Some(w) = self.cfg.columns.features {
+            fill(&mut r.features, ar.take_f32("features", len * w)?, w);
+            fill(
+                &mut r.next_features,
+                ar.take_f32("next_features", len * w)?,
+                w,
+            );
         }
         if !r.masks.is_empty() {
             let m = ar.take_u64("masks", len)?;

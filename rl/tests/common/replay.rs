@@ -18,6 +18,7 @@ pub fn replay_of(ts: &[Tr], action: ActionCoding, columns: Columns) -> Replay {
             action_delay: 0,
         },
         n_step: 1,
+        n_step_uniform: false,
         gamma: 0.99,
         columns,
         prioritized: None,
@@ -35,6 +36,8 @@ pub fn replay_of(ts: &[Tr], action: ActionCoding, columns: Columns) -> Replay {
             sampleable: true,
             delays: [0; 3],
             next_delays: [0; 3],
+            features: &[],
+            next_features: &[],
         });
         r.end_episode();
     }
