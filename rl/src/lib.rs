@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod algorithms;
+pub mod belief;
 pub mod checkpoint;
 pub mod common;
 pub mod dataset;

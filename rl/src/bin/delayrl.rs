@@ -86,6 +86,12 @@ enum Command {
         #[command(subcommand)]
         action: DatasetCommand,
     },
+    /// Belief models of the unseen states (DFBT's direct transformer, D-SAC's recursive
+    /// model), trained offline on a dataset.
+    Belief {
+        #[command(subcommand)]
+        action: BeliefCommand,
+    },
     /// Train a small MLP on sin(x) with the autograd engine and print the loss.
     Demo {
         #[arg(long, default_value_t = 0)]
@@ -223,6 +229,34 @@ enum DatasetCommand {
         /// One JSON object instead of text.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BeliefCommand {
+    /// Train a belief on a dataset's windows and save it (.safetensors); prints the
+    /// held-out forecast error beside zero-order hold and constant velocity.
+    Train {
+        /// A dataset file (`delayrl dataset make`).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// transformer (DFBT) | recursive (D-SAC).
+        #[arg(long, value_parser = ["transformer", "recursive"])]
+        kind: Option<String>,
+        /// Δ: the longest forecast.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        delay: Option<u64>,
+        /// Gradient steps.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: Option<u64>,
+        /// TOML with [belief] (shape) and [train] (optimiser, steps) settings; flags win.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The .safetensors model file to write.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -663,6 +697,81 @@ fn main() -> ExitCode {
                 Err(e) => fail(e),
             },
         },
+        Command::Belief {
+            action:
+                BeliefCommand::Train {
+                    dataset,
+                    kind,
+                    delay,
+                    steps,
+                    config,
+                    out,
+                    force,
+                },
+        } => {
+            let run = || -> Result<String, RlError> {
+                if out.exists() && !force {
+                    return Err(RlError::config(format!(
+                        "--out {}: exists (use --force to replace it)",
+                        out.display()
+                    )));
+                }
+                if out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+                    return Err(RlError::config(format!(
+                        "--out {}: a model file is named *.safetensors",
+                        out.display()
+                    )));
+                }
+                let mut file = match &config {
+                    Some(p) => {
+                        let text = std::fs::read_to_string(p)
+                            .map_err(|e| RlError::io(p, e))?;
+                        rl::belief::BeliefFile::parse(&text, &p.display().to_string())?
+                    }
+                    None => rl::belief::BeliefFile::default(),
+                };
+                if let Some(k) = kind {
+                    file.belief.kind = if k == "recursive" {
+                        rl::belief::BeliefKind::Recursive
+                    } else {
+                        rl::belief::BeliefKind::Transformer
+                    };
+                }
+                if let Some(d) = delay {
+                    file.belief.delay = d as usize;
+                }
+                if let Some(s) = steps {
+                    file.train.steps = s as usize;
+                }
+                let data = rl::dataset::Dataset::load(&dataset)?;
+                let started = std::time::Instant::now();
+                let (belief, errors) = rl::belief::train_file(&data, &dataset, file, &out, &mut |e| {
+                    println!(
+                        "step {:>7}: held-out MSE {:.5} (zero-order hold {:.5}, constant velocity {:.5})",
+                        e.step, e.model, e.zero_order_hold, e.constant_velocity
+                    )
+                })?;
+                let last = errors.last().expect("evaluated");
+                let params = nn::Module::num_params(&belief.model);
+                Ok(format!(
+                    "{}: {} belief, Δ {}, {params} parameters, trained in {:.0} s; held-out MSE by horizon (normalised units): first {:.5}, middle {:.5}, last {:.5}",
+                    out.display(),
+                    belief.cfg.kind.name(),
+                    belief.cfg.delay,
+                    started.elapsed().as_secs_f64(),
+                    last.model_by_horizon[0],
+                    last.model_by_horizon[last.model_by_horizon.len() / 2],
+                    last.model_by_horizon[last.model_by_horizon.len() - 1],
+                ))
+            };
+            match run() {
+                Ok(text) => {
+                    println!("{text}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(e),
+            }
+        }
         Command::List => {
             println!("algorithms (delayrl train --algo NAME):");
             for a in rl::registry::ALGORITHMS {

@@ -1,0 +1,127 @@
+//! DFBT's directly forecasting belief transformer (algorithms.md §14), without reward tokens
+//! (the firewall: see the module docs of `belief`).
+//!
+//! ```text
+//! z        = E(s_{t−Δ})                                  bias-free encoder, ReLU
+//! h_i      = W_h [z ; W_a a_{t−Δ+i}] + E_pos[i]          i = 0 .. T−1
+//! h        = LN_f( Blocks_causal( Drop( LN_0(h) ) ) )    pre-LN blocks, GELU MLP
+//! ẑ_{i+1}  = W_o h_i,   ŝ_{t−Δ+i+1} = D(ẑ_{i+1})         bias-free decoder
+//! ```
+//!
+//! All T forecasts come out of one pass, position i from the actions up to a_{t−Δ+i}
+//! (causal attention), so no error is fed back into a later forecast.
+
+use autograd::{Float, Graph, Var};
+use nn::{
+    Activation, AttentionMask, BlockConfig, Dropout, Init, LayerNorm, LearnedPositions, Linear,
+    Mlp, MlpConfig, TransformerEncoder, impl_module,
+};
+use rand::Rng;
+
+use super::BeliefConfig;
+
+/// The bias-free autoencoder of DFBT's belief: E: s → hidden → latent, D: latent → hidden
+/// → s, ReLU between (and after E's last layer, as in the reference).
+pub fn autoencoder<T: Float>(cfg: &BeliefConfig, rng: &mut impl Rng) -> (Mlp<T>, Mlp<T>) {
+    let no_bias = |sizes: &[usize], out: Activation, rng: &mut dyn rand::Rng| {
+        let mut m: Mlp<T> = MlpConfig::new(sizes).output(out).build(&mut RngRef(rng));
+        for l in &mut m.layers {
+            l.bias = None;
+        }
+        m
+    };
+    (
+        no_bias(&[cfg.state_dim, cfg.ae_hidden, cfg.latent], Activation::Relu, rng),
+        no_bias(&[cfg.latent, cfg.ae_hidden, cfg.state_dim], Activation::Identity, rng),
+    )
+}
+
+/// `&mut dyn Rng` as a sized `Rng` (the builders take `impl Rng`).
+struct RngRef<'r>(&'r mut dyn rand::Rng);
+impl rand::TryRng for RngRef<'_> {
+    type Error = core::convert::Infallible;
+    fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
+        Ok(self.0.next_u32())
+    }
+    fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
+        Ok(self.0.next_u64())
+    }
+    fn try_fill_bytes(&mut self, dst: &mut [u8]) -> Result<(), Self::Error> {
+        self.0.fill_bytes(dst);
+        Ok(())
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct DirectForecaster<T: Float = f32> {
+    pub encoder: Mlp<T>,
+    pub decoder: Mlp<T>,
+    /// W_a: action embedding.
+    pub action_embed: Linear<T>,
+    /// W_h: token projection of [z ; W_a a].
+    pub token: Linear<T>,
+    pub positions: LearnedPositions<T>,
+    pub ln_in: LayerNorm<T>,
+    pub blocks: TransformerEncoder<T>,
+    /// W_o: the latent head.
+    pub head: Linear<T>,
+    pub dropout: Dropout,
+}
+impl_module!(DirectForecaster<T> { encoder, decoder, action_embed, token, positions, ln_in, blocks, head });
+
+impl<T: Float> DirectForecaster<T> {
+    pub fn new(cfg: &BeliefConfig, rng: &mut impl Rng) -> Self {
+        let (encoder, decoder) = autoencoder(cfg, rng);
+        // GPT-2 / DFBT initialisation: N(0, 0.02) weights, zero biases
+        let init = Init::Normal { std: 0.02 };
+        let d = cfg.d_model;
+        let block = BlockConfig {
+            d_model: d,
+            heads: cfg.heads,
+            d_ff: cfg.d_ff,
+            dropout: cfg.dropout,
+            activation: Activation::Gelu,
+            init,
+            norm_first: true,
+        };
+        DirectForecaster {
+            encoder,
+            decoder,
+            action_embed: Linear::new(cfg.action_dim, d, true, init, rng),
+            token: Linear::new(cfg.latent + d, d, true, init, rng),
+            positions: LearnedPositions::new(cfg.delay, d, rng),
+            ln_in: LayerNorm::new(d),
+            blocks: TransformerEncoder::new(cfg.layers, &block, rng),
+            head: Linear::new(d, cfg.latent, true, init, rng),
+            dropout: Dropout::new(cfg.dropout),
+        }
+    }
+
+    /// Normalised forecasts `[B, T, |S|]` (the module docs' equations).
+    pub fn forecast<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        s0: Var,
+        actions: Var,
+        mut train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
+        let sa = g.shape(actions);
+        let (b, t) = (sa.dim(0), sa.dim(1));
+        let z = self.encoder.forward(g, s0);
+        let dz = g.shape(z).dim(1);
+        let z = g.unsqueeze(z, 1);
+        let z = g.broadcast_to(z, [b, t, dz]);
+        let wa = self.action_embed.forward(g, actions);
+        let tokens = g.concat_last(&[z, wa]);
+        let h = self.token.forward(g, tokens);
+        let h = self.positions.forward(g, h);
+        let h = self.ln_in.forward(g, h);
+        let h = match train_rng.as_mut() {
+            Some(r) => self.dropout.forward(g, h, Some(&mut **r)),
+            None => h,
+        };
+        let h = self.blocks.forward(g, h, AttentionMask::causal(), train_rng);
+        let z_next = self.head.forward(g, h);
+        self.decoder.forward(g, z_next)
+    }
+}
