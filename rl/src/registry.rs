@@ -110,6 +110,8 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::ad_sac::AD_SAC,
     &crate::algorithms::dcac::DCAC,
     &crate::algorithms::dida::DIDA,
+    &crate::algorithms::belief_sac::DFBT_SAC,
+    &crate::algorithms::belief_sac::D_SAC,
     &crate::algorithms::ad_ql::AD_QL,
     &crate::algorithms::ad_ql::A_QL,
 ];

@@ -31,8 +31,16 @@ pub fn autoencoder<T: Float>(cfg: &BeliefConfig, rng: &mut impl Rng) -> (Mlp<T>,
         m
     };
     (
-        no_bias(&[cfg.state_dim, cfg.ae_hidden, cfg.latent], Activation::Relu, rng),
-        no_bias(&[cfg.latent, cfg.ae_hidden, cfg.state_dim], Activation::Identity, rng),
+        no_bias(
+            &[cfg.state_dim, cfg.ae_hidden, cfg.latent],
+            Activation::Relu,
+            rng,
+        ),
+        no_bias(
+            &[cfg.latent, cfg.ae_hidden, cfg.state_dim],
+            Activation::Identity,
+            rng,
+        ),
     )
 }
 
@@ -120,7 +128,9 @@ impl<T: Float> DirectForecaster<T> {
             Some(r) => self.dropout.forward(g, h, Some(&mut **r)),
             None => h,
         };
-        let h = self.blocks.forward(g, h, AttentionMask::causal(), train_rng);
+        let h = self
+            .blocks
+            .forward(g, h, AttentionMask::causal(), train_rng);
         let z_next = self.head.forward(g, h);
         self.decoder.forward(g, z_next)
     }

@@ -158,7 +158,12 @@ impl Normaliser {
         }
     }
     pub fn apply(&self, s: &[f32], out: &mut Vec<f32>) {
-        out.extend(s.iter().zip(&self.mean).zip(&self.std).map(|((v, m), d)| (v - m) / d));
+        out.extend(
+            s.iter()
+                .zip(&self.mean)
+                .zip(&self.std)
+                .map(|((v, m), d)| (v - m) / d),
+        );
     }
     pub fn invert(&self, z: &[f32]) -> Vec<f32> {
         z.iter()
@@ -172,8 +177,8 @@ impl Normaliser {
 /// One of the two forecasters (a `Module` either way).
 #[derive(Clone, Debug)]
 pub enum Forecaster<T: Float = f32> {
-    Direct(DirectForecaster<T>),
-    Recursive(RecursiveForecaster<T>),
+    Direct(Box<DirectForecaster<T>>),
+    Recursive(Box<RecursiveForecaster<T>>),
 }
 
 impl<T: Float> Module<T> for Forecaster<T> {
@@ -200,8 +205,12 @@ impl<T: Float> Module<T> for Forecaster<T> {
 impl<T: Float> Forecaster<T> {
     pub fn new(cfg: &BeliefConfig, rng: &mut impl rand::Rng) -> Self {
         match cfg.kind {
-            BeliefKind::Transformer => Forecaster::Direct(DirectForecaster::new(cfg, rng)),
-            BeliefKind::Recursive => Forecaster::Recursive(RecursiveForecaster::new(cfg, rng)),
+            BeliefKind::Transformer => {
+                Forecaster::Direct(Box::new(DirectForecaster::new(cfg, rng)))
+            }
+            BeliefKind::Recursive => {
+                Forecaster::Recursive(Box::new(RecursiveForecaster::new(cfg, rng)))
+            }
         }
     }
     /// Normalised forecasts `[B, T, |S|]` from normalised states `s0` `[B, |S|]` and actions
@@ -224,12 +233,15 @@ impl<T: Float> Forecaster<T> {
     pub fn loss<'a>(
         &'a self,
         g: &mut Graph<'a, T>,
-        batch: &'a Windows<T>,
+        batch: &Windows<T>,
         train_rng: Option<&mut dyn rand::Rng>,
     ) -> Var {
         match self {
             Forecaster::Direct(m) => {
-                let (s0, a) = (g.constant_ref(&batch.s0), g.constant_ref(&batch.actions));
+                let (s0, a) = (
+                    g.constant(batch.s0.clone()),
+                    g.constant(batch.actions.clone()),
+                );
                 let pred = m.forecast(g, s0, a, train_rng);
                 masked_mse(g, pred, &batch.targets, &batch.mask)
             }
@@ -443,7 +455,13 @@ impl Belief {
 
     /// Checks that the belief fits an env's state and action sizes and the delay it will
     /// forecast over.
-    pub fn check_fits(&self, state_dim: usize, action_dim: usize, delay: usize, what: &str) -> Result<(), RlError> {
+    pub fn check_fits(
+        &self,
+        state_dim: usize,
+        action_dim: usize,
+        delay: usize,
+        what: &str,
+    ) -> Result<(), RlError> {
         let c = &self.cfg;
         if (c.state_dim, c.action_dim) != (state_dim, action_dim) {
             return Err(RlError::config(format!(
@@ -506,13 +524,12 @@ pub struct ForecastError {
 }
 
 /// Splits `data`'s window starts into training and held-out ones by episode.
-fn split(data: &Dataset, delay: usize, holdout_every: usize) -> (Vec<usize>, Vec<usize>) {
+fn split(data: &Dataset, holdout_every: usize) -> (Vec<usize>, Vec<usize>) {
     let episodes = data.episodes();
     let mut train = Vec::new();
     let mut held = Vec::new();
     for (k, ep) in episodes.iter().enumerate() {
         // every start of a window of ≥ 1 row (windows are cut at the episode's end)
-        let _ = delay;
         let dst = if holdout_every > 0 && k % holdout_every == holdout_every - 1 {
             &mut held
         } else {
@@ -551,7 +568,11 @@ fn reference_forecast(w: &Windows, delay: usize, sd: usize, velocity: bool) -> T
     Tensor::from_fn([b, delay, sd], |k| {
         let (i, h, j) = (k / (delay * sd), (k / sd) % delay, k % sd);
         let (s, p) = (s0[i * sd + j], prev[i * sd + j]);
-        if velocity { s + (h + 1) as f32 * (s - p) } else { s }
+        if velocity {
+            s + (h + 1) as f32 * (s - p)
+        } else {
+            s
+        }
     })
 }
 
@@ -563,16 +584,20 @@ pub fn forecast_error(belief: &Belief, w: &Windows, step: usize) -> ForecastErro
         step,
         model,
         zero_order_hold: horizon_errors(&reference_forecast(w, delay, sd, false), w, delay, sd).0,
-        constant_velocity: horizon_errors(&reference_forecast(w, delay, sd, true), w, delay, sd)
-            .0,
+        constant_velocity: horizon_errors(&reference_forecast(w, delay, sd, true), w, delay, sd).0,
         model_by_horizon,
     }
 }
 
 /// The fixed held-out windows `train` evaluates on.
-pub fn heldout_windows(data: &Dataset, norm: &Normaliser, delay: usize, cfg: &TrainConfig) -> Windows {
-    let (_, held) = split(data, delay, cfg.holdout_every);
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x4E1D_0u64);
+pub fn heldout_windows(
+    data: &Dataset,
+    norm: &Normaliser,
+    delay: usize,
+    cfg: &TrainConfig,
+) -> Windows {
+    let (_, held) = split(data, cfg.holdout_every);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x0004_E1D0_u64);
     let n = cfg.eval_windows.min(held.len());
     let picks: Vec<usize> = (0..n)
         .map(|_| held[rng.random_range(0..held.len())])
@@ -590,7 +615,7 @@ pub fn train(
 ) -> Result<Vec<ForecastError>, RlError> {
     belief.check_fits(data.obs_dim, data.act_dim, 1, "belief training")?;
     let delay = belief.cfg.delay;
-    let (train_starts, held) = split(data, delay, cfg.holdout_every);
+    let (train_starts, held) = split(data, cfg.holdout_every);
     if train_starts.is_empty() || held.is_empty() {
         return Err(RlError::config(format!(
             "belief training: the dataset's {} episodes leave no training or no held-out episode (holdout_every = {})",
@@ -599,10 +624,7 @@ pub fn train(
         )));
     }
     let eval = heldout_windows(data, &belief.norm, delay, cfg);
-    let mut opt = nn::Adam::new(
-        &belief.model,
-        AdamConfig::adamw(cfg.lr, cfg.weight_decay),
-    );
+    let mut opt = nn::Adam::new(&belief.model, AdamConfig::adamw(cfg.lr, cfg.weight_decay));
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
     let mut out = Vec::new();
     for step in 1..=cfg.steps {
@@ -637,8 +659,9 @@ pub struct BeliefFile {
 impl BeliefFile {
     /// Parses a settings file's text; `what` names it in errors.
     pub fn parse(text: &str, what: &str) -> Result<Self, RlError> {
-        toml::from_str(text)
-            .map_err(|e: toml::de::Error| RlError::config(format!("{what}: {}", e.message().trim())))
+        toml::from_str(text).map_err(|e: toml::de::Error| {
+            RlError::config(format!("{what}: {}", e.message().trim()))
+        })
     }
 }
 
@@ -654,7 +677,11 @@ pub fn train_file(
     file.belief.state_dim = data.obs_dim;
     file.belief.action_dim = data.act_dim;
     let (mean, std) = data.observation_stats();
-    let mut belief = Belief::new(file.belief.clone(), Normaliser { mean, std }, file.train.seed)?;
+    let mut belief = Belief::new(
+        file.belief.clone(),
+        Normaliser { mean, std },
+        file.train.seed,
+    )?;
     let errors = train(&mut belief, data, &file.train, on_eval)?;
     let last = errors.last().expect("at least the final evaluation");
     belief.save(
@@ -662,7 +689,10 @@ pub fn train_file(
         &[
             ("dataset", data_path.display().to_string()),
             ("dataset_env", data.info.env.clone()),
-            ("train_config", serde_json::to_string(&file.train).expect("serialises")),
+            (
+                "train_config",
+                serde_json::to_string(&file.train).expect("serialises"),
+            ),
             ("heldout_mse", format!("{}", last.model)),
         ],
     )?;

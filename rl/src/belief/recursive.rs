@@ -54,14 +54,18 @@ impl<T: Float> RecursiveForecaster<T> {
     }
 
     /// The one-step loss of the module docs on the windows' first transitions.
-    pub fn one_step_loss<'a>(&'a self, g: &mut Graph<'a, T>, w: &'a Windows<T>) -> Var {
+    pub fn one_step_loss<'a>(&'a self, g: &mut Graph<'a, T>, w: &Windows<T>) -> Var {
         let sd = w.s0.dims()[1];
-        let (b, delay, ad) = (w.actions.dims()[0], w.actions.dims()[1], w.actions.dims()[2]);
-        let s = g.constant_ref(&w.s0);
-        let a_all = g.constant_ref(&w.actions);
+        let (b, delay, ad) = (
+            w.actions.dims()[0],
+            w.actions.dims()[1],
+            w.actions.dims()[2],
+        );
+        let s = g.constant(w.s0.clone());
+        let a_all = g.constant(w.actions.clone());
         let a0 = g.narrow(a_all, 1, 0, 1);
         let a0 = g.reshape(a0, [b, ad]);
-        let y_all = g.constant_ref(&w.targets);
+        let y_all = g.constant(w.targets.clone());
         let y = g.narrow(y_all, 1, 0, 1);
         let y = g.reshape(y, [b, sd]);
         let _ = delay;

@@ -724,8 +724,7 @@ fn main() -> ExitCode {
                 }
                 let mut file = match &config {
                     Some(p) => {
-                        let text = std::fs::read_to_string(p)
-                            .map_err(|e| RlError::io(p, e))?;
+                        let text = std::fs::read_to_string(p).map_err(|e| RlError::io(p, e))?;
                         rl::belief::BeliefFile::parse(&text, &p.display().to_string())?
                     }
                     None => rl::belief::BeliefFile::default(),
@@ -745,12 +744,18 @@ fn main() -> ExitCode {
                 }
                 let data = rl::dataset::Dataset::load(&dataset)?;
                 let started = std::time::Instant::now();
-                let (belief, errors) = rl::belief::train_file(&data, &dataset, file, &out, &mut |e| {
-                    println!(
-                        "step {:>7}: held-out MSE {:.5} (zero-order hold {:.5}, constant velocity {:.5})",
-                        e.step, e.model, e.zero_order_hold, e.constant_velocity
-                    )
-                })?;
+                let (belief, errors) = rl::belief::train_file(
+                    &data,
+                    &dataset,
+                    file,
+                    &out,
+                    &mut |e| {
+                        println!(
+                            "step {:>7}: held-out MSE {:.5} (zero-order hold {:.5}, constant velocity {:.5})",
+                            e.step, e.model, e.zero_order_hold, e.constant_velocity
+                        )
+                    },
+                )?;
                 let last = errors.last().expect("evaluated");
                 let params = nn::Module::num_params(&belief.model);
                 Ok(format!(

@@ -3,6 +3,7 @@
 //! fourth-order central finite differences (see `delayrl_tests` for the method and bound).
 
 mod attention;
+mod belief;
 mod composite;
 mod dcac;
 mod elementwise;

@@ -1,0 +1,89 @@
+//! The belief transformer's training step (forward + backward + AdamW) and its per-step
+//! inference (one view → Δ forecasts) at the shapes of benches/python/bench_belief_transformer.py:
+//! `belief_step vdpo|dfbt32|dfbt128|ci [repeats]`. Prints one JSON line (µs per call).
+use autograd::{Graph, Tensor};
+use nn::{AdamConfig, Module, Optimizer};
+use rand::{RngExt, SeedableRng};
+use rl::belief::{BeliefConfig, BeliefKind, Forecaster, Windows};
+
+fn main() {
+    let shape = std::env::args().nth(1).unwrap_or_else(|| "vdpo".into());
+    let repeats: usize = std::env::args().nth(2).map_or(10, |r| r.parse().unwrap());
+    // (layers, heads, d, ff, Δ, batch): the Python script's shapes; state 11, action 3
+    let (layers, heads, d, ff, delay, batch) = match shape.as_str() {
+        "vdpo" => (3, 1, 256, 256, 25, 256),
+        "dfbt32" => (3, 1, 256, 256, 32, 256),
+        "dfbt128" => (10, 4, 256, 256, 128, 256),
+        "ci" => (2, 2, 64, 128, 32, 128),
+        other => panic!("unknown shape {other}"),
+    };
+    let (sd, ad) = (11, 3);
+    let cfg = BeliefConfig {
+        kind: BeliefKind::Transformer,
+        delay,
+        state_dim: sd,
+        action_dim: ad,
+        ae_hidden: d,
+        latent: d,
+        d_model: d,
+        layers,
+        heads,
+        d_ff: ff,
+        dropout: 0.0,
+        dynamics_hidden: vec![],
+    };
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
+    let mut model: Forecaster = Forecaster::new(&cfg, &mut rng);
+    let mut r = || rng.random::<f32>() - 0.5;
+    let w = Windows {
+        s0: Tensor::from_fn([batch, sd], |_| r()),
+        prev: Tensor::from_fn([batch, sd], |_| r()),
+        actions: Tensor::from_fn([batch, delay, ad], |_| r()),
+        targets: Tensor::from_fn([batch, delay, sd], |_| r()),
+        mask: Tensor::from_fn([batch, delay, sd], |_| 1.0),
+        lengths: vec![delay; batch],
+    };
+    let mut opt = nn::Adam::new(&model, AdamConfig::adamw(1e-4, 1e-4));
+    let mut step = || {
+        let grads = {
+            let mut g = Graph::new();
+            let loss = model.loss(&mut g, &w, None);
+            g.backward(loss)
+        };
+        opt.step(&mut model, &grads);
+    };
+    for _ in 0..2 {
+        step();
+    }
+    let mut train = Vec::new();
+    for _ in 0..repeats {
+        let t = std::time::Instant::now();
+        step();
+        train.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    let one_s = Tensor::from_fn([1, sd], |_| 0.1f32);
+    let one_a = Tensor::from_fn([1, delay, ad], |i| (i as f32 * 0.01).sin());
+    let mut infer = Vec::new();
+    for k in 0..(repeats * 10).max(20) {
+        let t = std::time::Instant::now();
+        let mut g = Graph::inference();
+        let (s, a) = (g.constant_ref(&one_s), g.constant_ref(&one_a));
+        let out = model.forecast(&mut g, s, a, None);
+        std::hint::black_box(g.data(out)[0]);
+        if k >= 3 {
+            infer.push(t.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let stats = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        serde_json::json!({"median": v[v.len() / 2], "min": v[0]})
+    };
+    println!(
+        "{}",
+        serde_json::json!({
+            "bench": "belief_transformer", "engine": "delayrl", "shape": shape,
+            "threads": rayon::current_num_threads(), "params": model.num_params(),
+            "train_step_us": stats(train), "infer_one_us": stats(infer),
+        })
+    );
+}
