@@ -89,19 +89,19 @@ fn policy_frequency_counts_updates_and_the_critics_are_frozen_in_the_actor_loss(
     // update 1 (odd, policy frequency 2) steps only the critics and their Polyak targets
     let mut sac = make();
     let (actor0, critic0, target0) = (
-        params(&sac.actor),
-        params(&sac.critic),
-        params(&sac.target_critic),
+        params(&sac.core.actor),
+        params(&sac.core.critic),
+        params(&sac.core.target_critic),
     );
     sac.update(
         &mut replay(32),
         ctx(1),
         &mut Xoshiro256PlusPlus::seed_from_u64(7),
     );
-    assert_eq!(params(&sac.actor), actor0);
-    assert_ne!(params(&sac.critic), critic0);
+    assert_eq!(params(&sac.core.actor), actor0);
+    assert_ne!(params(&sac.core.critic), critic0);
     assert_ne!(
-        params(&sac.target_critic),
+        params(&sac.core.target_critic),
         target0,
         "Polyak after every critic step"
     );
@@ -119,10 +119,10 @@ fn policy_frequency_counts_updates_and_the_critics_are_frozen_in_the_actor_loss(
         &mut Xoshiro256PlusPlus::seed_from_u64(9),
     );
     assert!(
-        params(&a.critic) == params(&c.critic),
+        params(&a.core.critic) == params(&c.core.critic),
         "the actor/α update changed the critics"
     );
-    assert!(params(&a.actor) != params(&c.actor));
+    assert!(params(&a.core.actor) != params(&c.core.actor));
     assert_ne!(a.alpha(), c.alpha());
 }
 

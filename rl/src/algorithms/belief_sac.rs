@@ -24,9 +24,6 @@
 use std::path::Path;
 
 use envs::{Action, AgentView};
-use nn::heads::TanhGaussian;
-use nn::optim::{Adam, AdamConfig, Optimizer};
-use nn::soft_update;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use toml::{Table, Value};
@@ -34,37 +31,17 @@ use toml::{Table, Value};
 use crate::RlError;
 use crate::algorithms::sac::SacConfig;
 use crate::belief::{Belief, BeliefKind};
-use crate::common::sac::{
-    GaussianActor, Temperature, TwinCritic, act, actor_step, critic_step, fresh_log_prob,
-    soft_target,
-};
-use crate::common::{load_net, load_opt, save_net, save_opt};
+use crate::common::sac::{SacCore, SacInputs};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
 use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, resolve_typed};
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::{EnvDims, OffPolicyConfig};
 
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct Stats {
-    critic_loss: f32,
-    mean_q: f32,
-    actor_loss: Option<f32>,
-}
-
 pub struct BeliefSac {
-    pub cfg: SacConfig,
     /// The frozen belief b(x) → ŝ_t.
     pub belief: Belief,
-    /// π(a|ŝ) on the forecast state.
-    pub actor: GaussianActor,
-    /// Q(s, a) on the true state, and its target.
-    pub critic: TwinCritic,
-    pub target_critic: TwinCritic,
-    pub temperature: Temperature,
-    pub head: TanhGaussian,
-    actor_opt: Adam,
-    critic_opt: Adam,
-    last: Stats,
+    /// π(a|ŝ) on the forecast state; Q(s, a) and its target on the true state.
+    pub core: SacCore,
     /// The last view forecast and its ŝ (the loop asks for a decision's features right
     /// before it acts on the same view).
     memo: Option<(AgentView, Vec<f32>)>,
@@ -79,21 +56,10 @@ impl BeliefSac {
     ) -> Result<Self, RlError> {
         let (low, high) = SacConfig::action_box(dims, "belief SAC")?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let act_dim = low.len();
         let s = dims.state_dim;
-        let actor = GaussianActor::new(s, &cfg.hidden, act_dim, cfg.init, &mut rng);
-        let critic = TwinCritic::new(s, act_dim, &cfg.hidden, cfg.init, &mut rng);
         Ok(BeliefSac {
-            actor_opt: Adam::new(&actor, AdamConfig::lr(cfg.actor_lr)),
-            critic_opt: Adam::new(&critic, AdamConfig::lr(cfg.critic_lr)),
-            temperature: Temperature::new(cfg.initial_alpha, act_dim, cfg.alpha_lr, cfg.autotune),
-            head: TanhGaussian::new(&low, &high, cfg.log_std),
-            target_critic: critic.clone(),
-            cfg,
+            core: SacCore::new(s, s, &low, &high, cfg, &mut rng),
             belief,
-            actor,
-            critic,
-            last: Stats::default(),
             memo: None,
         })
     }
@@ -110,63 +76,21 @@ impl BeliefSac {
         s_hat
     }
 
-    /// One update on `batch` (the module docs' steps, in order); returns |Q1 − y|.
+    /// One update on `batch` (the module docs' steps): the actor on the stored forecasts ŝ,
+    /// the critics on the true states s; returns |Q1 − y|.
     pub fn learn(
         &mut self,
         batch: &Batch,
         ctx: UpdateContext,
         rng: &mut impl rand::Rng,
     ) -> Vec<f64> {
-        let (s_hat, s_hat_next) = (batch.features(), batch.next_features());
-        let (s, s_next) = (batch.state(), batch.next_state());
-        let alpha = self.temperature.alpha();
-        // critic: y = R + (1 − d) γ^m [min Q̄(s', ã') − α log π(ã'|ŝ')], ã' ~ π(·|ŝ')
-        let y = soft_target(
-            &self.actor,
-            &self.target_critic,
-            &self.head,
-            s_hat_next,
-            s_next,
-            alpha,
-            batch,
-            rng,
-        );
-        let critic = critic_step(
-            &mut self.critic,
-            &mut self.critic_opt,
-            s,
-            &batch.actions,
-            &y,
-            batch.weights.as_ref(),
-        );
-        soft_update(&mut self.target_critic, &self.critic, self.cfg.tau);
-        // actor and α on the forecast, the critic on the true state
-        let mut actor_loss = None;
-        if ctx.update.is_multiple_of(self.cfg.policy_frequency) {
-            for _ in 0..self.cfg.policy_frequency {
-                let alpha = self.temperature.alpha();
-                let step = actor_step(
-                    &mut self.actor,
-                    &mut self.actor_opt,
-                    &self.critic,
-                    &self.head,
-                    s_hat,
-                    s,
-                    alpha,
-                    None,
-                    rng,
-                );
-                actor_loss = Some(step.loss);
-                let log_prob = fresh_log_prob(&self.actor, &self.head, s_hat, rng);
-                self.temperature.step(&log_prob);
-            }
-        }
-        self.last = Stats {
-            critic_loss: critic.loss,
-            mean_q: critic.mean_q,
-            actor_loss,
+        let inputs = SacInputs {
+            actor: batch.features(),
+            actor_next: batch.next_features(),
+            critic: batch.state(),
+            critic_next: batch.next_state(),
         };
-        critic.td
+        self.core.update(batch, inputs, ctx.update, rng)
     }
 }
 
@@ -179,13 +103,7 @@ impl Policy for BeliefSac {
         rng: &mut Xoshiro256PlusPlus,
     ) -> Action {
         let s_hat = self.forecast(view);
-        Action::F32(act(
-            &self.actor,
-            &self.head,
-            &s_hat,
-            mode == Mode::Explore,
-            rng,
-        ))
+        Action::F32(self.core.act(&s_hat, mode == Mode::Explore, rng))
     }
 }
 
@@ -199,14 +117,14 @@ impl OffPolicyLearner for BeliefSac {
     }
     fn action_coding(&self) -> ActionCoding {
         ActionCoding::Continuous {
-            dim: self.head.action_dim(),
+            dim: self.core.head.action_dim(),
         }
     }
     fn gamma(&self) -> f64 {
-        self.cfg.gamma
+        self.core.cfg.gamma
     }
     fn batch_size(&self) -> usize {
-        self.cfg.batch_size
+        self.core.cfg.batch_size
     }
     fn features(&mut self, view: &AgentView) -> Vec<f32> {
         self.forecast(view)
@@ -220,38 +138,18 @@ impl OffPolicyLearner for BeliefSac {
         BeliefSac::learn(self, batch, ctx, rng)
     }
     fn set_lr_fraction(&mut self, f: f64) {
-        self.actor_opt.set_lr(self.cfg.actor_lr * f);
-        self.critic_opt.set_lr(self.cfg.critic_lr * f);
-        self.temperature.set_lr_fraction(f);
+        self.core.set_lr_fraction(f);
     }
     fn metrics(&self, _: Clock) -> Vec<(&'static str, f64)> {
-        let mut m = vec![
-            ("critic_loss", self.last.critic_loss as f64),
-            ("mean_q", self.last.mean_q as f64),
-            ("alpha", self.temperature.alpha() as f64),
-        ];
-        if let Some(l) = self.last.actor_loss {
-            m.push(("actor_loss", l as f64));
-        }
-        m
+        self.core.metrics()
     }
     fn save(&self, dir: &Path) -> Result<(), RlError> {
-        save_net(dir, "actor", &self.actor)?;
-        save_net(dir, "critic", &self.critic)?;
-        save_net(dir, "target_critic", &self.target_critic)?;
-        save_opt(dir, "actor_opt", &self.actor_opt)?;
-        save_opt(dir, "critic_opt", &self.critic_opt)?;
-        self.temperature.save(dir, "log_alpha")?;
+        self.core.save(dir, "")?;
         // the frozen belief travels with the checkpoint (render and rollout read it there)
         self.belief.save(&dir.join("belief.safetensors"), &[])
     }
     fn load(&mut self, dir: &Path) -> Result<(), RlError> {
-        load_net(dir, "actor", &mut self.actor)?;
-        load_net(dir, "critic", &mut self.critic)?;
-        load_net(dir, "target_critic", &mut self.target_critic)?;
-        self.actor_opt = load_opt(dir, "actor_opt", &self.actor)?;
-        self.critic_opt = load_opt(dir, "critic_opt", &self.critic)?;
-        self.temperature.load(dir, "log_alpha")?;
+        self.core.load(dir, "")?;
         self.belief = Belief::load(&dir.join("belief.safetensors"))?;
         self.memo = None;
         Ok(())

@@ -16,19 +16,14 @@
 use std::path::Path;
 
 use envs::{Action, AgentView, Space};
-use nn::heads::{LogStd, TanhGaussian};
-use nn::optim::{Adam, AdamConfig, Optimizer};
-use nn::{Init, soft_update};
+use nn::Init;
+use nn::heads::LogStd;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::common::sac::{
-    GaussianActor, Temperature, TwinCritic, act, actor_step, critic_step, fresh_log_prob,
-    soft_target,
-};
-use crate::common::{load_net, load_opt, save_net, save_opt};
+use crate::common::sac::{SacCore, SacInputs};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
@@ -126,25 +121,9 @@ impl SacConfig {
     }
 }
 
-/// What the latest update did, for the logs.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct Stats {
-    critic_loss: f32,
-    mean_q: f32,
-    /// None when the update did not step the actor (policy frequency).
-    actor_loss: Option<f32>,
-}
-
+/// SAC on the agent's view: the SAC core with the view for actor and critics alike.
 pub struct Sac {
-    pub cfg: SacConfig,
-    pub actor: GaussianActor,
-    pub critic: TwinCritic,
-    pub target_critic: TwinCritic,
-    pub temperature: Temperature,
-    pub head: TanhGaussian,
-    actor_opt: Adam,
-    critic_opt: Adam,
-    last: Stats,
+    pub core: SacCore,
 }
 
 impl Sac {
@@ -155,19 +134,8 @@ impl Sac {
         cfg: SacConfig,
         rng: &mut impl rand::Rng,
     ) -> Self {
-        let act_dim = low.len();
-        let actor = GaussianActor::new(input, &cfg.hidden, act_dim, cfg.init, rng);
-        let critic = TwinCritic::new(input, act_dim, &cfg.hidden, cfg.init, rng);
         Sac {
-            actor_opt: Adam::new(&actor, AdamConfig::lr(cfg.actor_lr)),
-            critic_opt: Adam::new(&critic, AdamConfig::lr(cfg.critic_lr)),
-            temperature: Temperature::new(cfg.initial_alpha, act_dim, cfg.alpha_lr, cfg.autotune),
-            head: TanhGaussian::new(low, high, cfg.log_std),
-            target_critic: critic.clone(),
-            cfg,
-            actor,
-            critic,
-            last: Stats::default(),
+            core: SacCore::new(input, input, low, high, cfg, rng),
         }
     }
 
@@ -179,11 +147,11 @@ impl Sac {
     }
 
     pub fn alpha(&self) -> f32 {
-        self.temperature.alpha()
+        self.core.alpha()
     }
 
-    /// One update on `batch` (SAC's update as the module docs write it); returns |Q1 − y|
-    /// per sample for the priorities.
+    /// One update on `batch` (SAC's update as the module docs write it, on the view x);
+    /// returns |Q1 − y| per sample for the priorities.
     pub fn learn(
         &mut self,
         batch: &Batch,
@@ -191,54 +159,13 @@ impl Sac {
         rng: &mut impl rand::Rng,
     ) -> Vec<f64> {
         let (x, x_next) = (batch.view(), batch.next_view());
-        let alpha = self.alpha();
-        // critic: y = r + γ^n (1 − d)[min Q̄(x', ã') − α log π(ã'|x')], then Polyak
-        let y = soft_target(
-            &self.actor,
-            &self.target_critic,
-            &self.head,
-            x_next,
-            x_next,
-            alpha,
-            batch,
-            rng,
-        );
-        let critic = critic_step(
-            &mut self.critic,
-            &mut self.critic_opt,
-            x,
-            &batch.actions,
-            &y,
-            batch.weights.as_ref(),
-        );
-        soft_update(&mut self.target_critic, &self.critic, self.cfg.tau);
-        // actor and α: `policy_frequency` steps every `policy_frequency` updates
-        let mut actor_loss = None;
-        if ctx.update.is_multiple_of(self.cfg.policy_frequency) {
-            for _ in 0..self.cfg.policy_frequency {
-                let alpha = self.alpha();
-                let step = actor_step(
-                    &mut self.actor,
-                    &mut self.actor_opt,
-                    &self.critic,
-                    &self.head,
-                    x,
-                    x,
-                    alpha,
-                    None,
-                    rng,
-                );
-                actor_loss = Some(step.loss);
-                let log_prob = fresh_log_prob(&self.actor, &self.head, x, rng);
-                self.temperature.step(&log_prob);
-            }
-        }
-        self.last = Stats {
-            critic_loss: critic.loss,
-            mean_q: critic.mean_q,
-            actor_loss,
+        let inputs = SacInputs {
+            actor: x,
+            actor_next: x_next,
+            critic: x,
+            critic_next: x_next,
         };
-        critic.td
+        self.core.update(batch, inputs, ctx.update, rng)
     }
 }
 
@@ -250,14 +177,7 @@ impl Policy for Sac {
         _clock: Clock,
         rng: &mut Xoshiro256PlusPlus,
     ) -> Action {
-        let explore = mode == Mode::Explore;
-        Action::F32(act(
-            &self.actor,
-            &self.head,
-            &view.augmented(),
-            explore,
-            rng,
-        ))
+        Action::F32(self.core.act(&view.augmented(), mode == Mode::Explore, rng))
     }
 }
 
@@ -270,14 +190,14 @@ impl OffPolicyLearner for Sac {
     }
     fn action_coding(&self) -> ActionCoding {
         ActionCoding::Continuous {
-            dim: self.head.action_dim(),
+            dim: self.core.head.action_dim(),
         }
     }
     fn gamma(&self) -> f64 {
-        self.cfg.gamma
+        self.core.cfg.gamma
     }
     fn batch_size(&self) -> usize {
-        self.cfg.batch_size
+        self.core.cfg.batch_size
     }
 
     fn learn(
@@ -290,36 +210,16 @@ impl OffPolicyLearner for Sac {
     }
 
     fn set_lr_fraction(&mut self, f: f64) {
-        self.actor_opt.set_lr(self.cfg.actor_lr * f);
-        self.critic_opt.set_lr(self.cfg.critic_lr * f);
-        self.temperature.set_lr_fraction(f);
+        self.core.set_lr_fraction(f);
     }
     fn metrics(&self, _clock: Clock) -> Vec<(&'static str, f64)> {
-        let mut m = vec![
-            ("critic_loss", self.last.critic_loss as f64),
-            ("mean_q", self.last.mean_q as f64),
-            ("alpha", self.alpha() as f64),
-        ];
-        if let Some(l) = self.last.actor_loss {
-            m.push(("actor_loss", l as f64));
-        }
-        m
+        self.core.metrics()
     }
     fn save(&self, dir: &Path) -> Result<(), RlError> {
-        save_net(dir, "actor", &self.actor)?;
-        save_net(dir, "critic", &self.critic)?;
-        save_net(dir, "target_critic", &self.target_critic)?;
-        save_opt(dir, "actor_opt", &self.actor_opt)?;
-        save_opt(dir, "critic_opt", &self.critic_opt)?;
-        self.temperature.save(dir, "log_alpha")
+        self.core.save(dir, "")
     }
     fn load(&mut self, dir: &Path) -> Result<(), RlError> {
-        load_net(dir, "actor", &mut self.actor)?;
-        load_net(dir, "critic", &mut self.critic)?;
-        load_net(dir, "target_critic", &mut self.target_critic)?;
-        self.actor_opt = load_opt(dir, "actor_opt", &self.actor)?;
-        self.critic_opt = load_opt(dir, "critic_opt", &self.critic)?;
-        self.temperature.load(dir, "log_alpha")
+        self.core.load(dir, "")
     }
 }
 

@@ -404,3 +404,183 @@ pub fn min_q(critic: &TwinCritic, x: &Tensor, a: &Tensor) -> Vec<f32> {
     let q = critic.min(&mut g, xv, av);
     g.data(q).to_vec()
 }
+
+/// The inputs of one SAC update: what the actor reads at the sample and at its bootstrap
+/// state, and what the critics read there. SAC / A-SAC: the view everywhere; DFBT-SAC and
+/// D-SAC: the belief's forecast for the actor, the true state for the critics; VDPO's
+/// reference: the true state everywhere.
+#[derive(Clone, Copy, Debug)]
+pub struct SacInputs<'b> {
+    pub actor: &'b Tensor,
+    pub actor_next: &'b Tensor,
+    pub critic: &'b Tensor,
+    pub critic_next: &'b Tensor,
+}
+
+/// What the latest update did, for the logs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SacStats {
+    pub critic_loss: f32,
+    pub mean_q: f32,
+    /// None when the update did not step the actor (policy frequency).
+    pub actor_loss: Option<f32>,
+}
+
+/// SAC's networks, optimisers and update (CleanRL's schedule, algorithms.md §4), on
+/// separately chosen actor and critic inputs: the one SAC core every SAC-family learner with
+/// that schedule is built from.
+///
+/// ```text
+/// critic  y = r^(n) + γ^n (1 − d) [min_j Q̄_j(c', ã') − α log π(ã'|p')],  ã' ~ π(·|p')
+///         L_Q = Σ_j mean w (Q_j(c, a) − y)²,  then θ̄ ← τθ + (1 − τ)θ̄
+/// actor   every `policy_frequency` updates, that many steps of
+///         L_π = mean [α log π(ã|p) − min_j Q_j(c, ã)],  ã ~ π(·|p), critics frozen,
+///         each followed by L_α on a fresh no-grad sample
+/// ```
+pub struct SacCore {
+    pub cfg: crate::algorithms::sac::SacConfig,
+    pub actor: GaussianActor,
+    pub critic: TwinCritic,
+    pub target_critic: TwinCritic,
+    pub temperature: Temperature,
+    pub head: TanhGaussian,
+    pub actor_opt: Adam,
+    pub critic_opt: Adam,
+    pub last: SacStats,
+}
+
+impl SacCore {
+    /// The actor reads `actor_input` values, the critics `critic_input` (plus the action).
+    pub fn new(
+        actor_input: usize,
+        critic_input: usize,
+        low: &[f64],
+        high: &[f64],
+        cfg: crate::algorithms::sac::SacConfig,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let act_dim = low.len();
+        let actor = GaussianActor::new(actor_input, &cfg.hidden, act_dim, cfg.init, rng);
+        let critic = TwinCritic::new(critic_input, act_dim, &cfg.hidden, cfg.init, rng);
+        SacCore {
+            actor_opt: Adam::new(&actor, AdamConfig::lr(cfg.actor_lr)),
+            critic_opt: Adam::new(&critic, AdamConfig::lr(cfg.critic_lr)),
+            temperature: Temperature::new(cfg.initial_alpha, act_dim, cfg.alpha_lr, cfg.autotune),
+            head: TanhGaussian::new(low, high, cfg.log_std),
+            target_critic: critic.clone(),
+            cfg,
+            actor,
+            critic,
+            last: SacStats::default(),
+        }
+    }
+
+    pub fn alpha(&self) -> f32 {
+        self.temperature.alpha()
+    }
+
+    /// One update (the type docs' steps, in order); returns |Q1 − y| per sample.
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        x: SacInputs,
+        update: u64,
+        rng: &mut impl Rng,
+    ) -> Vec<f64> {
+        let alpha = self.alpha();
+        let y = soft_target(
+            &self.actor,
+            &self.target_critic,
+            &self.head,
+            x.actor_next,
+            x.critic_next,
+            alpha,
+            batch,
+            rng,
+        );
+        let critic = critic_step(
+            &mut self.critic,
+            &mut self.critic_opt,
+            x.critic,
+            &batch.actions,
+            &y,
+            batch.weights.as_ref(),
+        );
+        nn::soft_update(&mut self.target_critic, &self.critic, self.cfg.tau);
+        let mut actor_loss = None;
+        if update.is_multiple_of(self.cfg.policy_frequency) {
+            for _ in 0..self.cfg.policy_frequency {
+                let alpha = self.alpha();
+                let step = actor_step(
+                    &mut self.actor,
+                    &mut self.actor_opt,
+                    &self.critic,
+                    &self.head,
+                    x.actor,
+                    x.critic,
+                    alpha,
+                    None,
+                    rng,
+                );
+                actor_loss = Some(step.loss);
+                let log_prob = fresh_log_prob(&self.actor, &self.head, x.actor, rng);
+                self.temperature.step(&log_prob);
+            }
+        }
+        self.last = SacStats {
+            critic_loss: critic.loss,
+            mean_q: critic.mean_q,
+            actor_loss,
+        };
+        critic.td
+    }
+
+    /// The action at one actor input: sampled (exploration) or c·tanh(μ) + b.
+    pub fn act(&self, input: &[f32], explore: bool, rng: &mut impl Rng) -> Vec<f32> {
+        act(&self.actor, &self.head, input, explore, rng)
+    }
+
+    pub fn set_lr_fraction(&mut self, f: f64) {
+        self.actor_opt.set_lr(self.cfg.actor_lr * f);
+        self.critic_opt.set_lr(self.cfg.critic_lr * f);
+        self.temperature.set_lr_fraction(f);
+    }
+
+    pub fn metrics(&self) -> Vec<(&'static str, f64)> {
+        let mut m = vec![
+            ("critic_loss", self.last.critic_loss as f64),
+            ("mean_q", self.last.mean_q as f64),
+            ("alpha", self.alpha() as f64),
+        ];
+        if let Some(l) = self.last.actor_loss {
+            m.push(("actor_loss", l as f64));
+        }
+        m
+    }
+
+    /// Writes the networks and optimisers into `dir`, their names prefixed by `prefix`.
+    pub fn save(&self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
+        use crate::common::{save_net, save_opt};
+        save_net(dir, &format!("{prefix}actor"), &self.actor)?;
+        save_net(dir, &format!("{prefix}critic"), &self.critic)?;
+        save_net(dir, &format!("{prefix}target_critic"), &self.target_critic)?;
+        save_opt(dir, &format!("{prefix}actor_opt"), &self.actor_opt)?;
+        save_opt(dir, &format!("{prefix}critic_opt"), &self.critic_opt)?;
+        self.temperature.save(dir, &format!("{prefix}log_alpha"))
+    }
+
+    /// Reads what `save` wrote (same prefix).
+    pub fn load(&mut self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
+        use crate::common::{load_net, load_opt};
+        load_net(dir, &format!("{prefix}actor"), &mut self.actor)?;
+        load_net(dir, &format!("{prefix}critic"), &mut self.critic)?;
+        load_net(
+            dir,
+            &format!("{prefix}target_critic"),
+            &mut self.target_critic,
+        )?;
+        self.actor_opt = load_opt(dir, &format!("{prefix}actor_opt"), &self.actor)?;
+        self.critic_opt = load_opt(dir, &format!("{prefix}critic_opt"), &self.critic)?;
+        self.temperature.load(dir, &format!("{prefix}log_alpha"))
+    }
+}
