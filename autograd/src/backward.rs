@@ -272,7 +272,7 @@ fn backward_node<T: Float>(
                     let (c, k) = (T::from_f64(GELU_C), T::from_f64(GELU_K));
                     let three = T::from_f64(3.0);
                     bw!(|g, x, _| {
-                        let t = (c * (x + k * x * x * x)).tanh();
+                        let t = (c * (x + k * x * x * x)).tanh_kernel();
                         g * (T::HALF * (T::ONE + t)
                             + T::HALF * x * (T::ONE - t * t) * c * (T::ONE + three * k * x * x))
                     })

@@ -69,6 +69,11 @@ pub trait Float:
     fn exp_kernel(self) -> Self {
         self.exp()
     }
+    /// tanh for GELU's hot loop: for f32 a branch-free form on `exp_kernel` that vectorises
+    /// (absolute error ≤ 3e-7, what 1 + tanh and 1 − tanh² need), for f64 the exact `tanh`.
+    fn tanh_kernel(self) -> Self {
+        self.tanh()
+    }
     /// The thread-local buffer pool of this element type (see `pool.rs`).
     fn pool() -> &'static LocalKey<RefCell<Pool<Self>>>;
 }
@@ -169,6 +174,28 @@ impl_float!(
     libm::tanhf,
     libm::erff,
     libm::powf,
+    // tanh x = x (1 − x²/3 + 2x⁴/15 − 17x⁶/315 + 62x⁸/2835) for |x| < 0.3 (truncation
+    // < 2e-8 relative), else sign(x) (1 − 2 / (e^{2|x|} + 1)); both branches are computed
+    // and one selected, so the loop vectorises and scalar and vector builds agree.
+    #[inline(always)]
+    fn tanh_kernel(self) -> f32 {
+        let a = self.abs();
+        let x2 = self * self;
+        let series = self
+            * (1.0
+                + x2 * (-1.0 / 3.0
+                    + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0)))));
+        let e = (2.0 * a.min(10.0)).exp_kernel();
+        let big = 1.0 - 2.0 / (e + 1.0);
+        let big = if self < 0.0 { -big } else { big };
+        if self.is_nan() {
+            self
+        } else if a < 0.3 {
+            series
+        } else {
+            big
+        }
+    },
     // Cody–Waite reduction e^x = 2^n·e^r, |r| ≤ ln2/2, and Cephes' expf polynomial for e^r
     // (relative error ≤ 3e-7, pinned by a test). Every step is a plain add, multiply, compare
     // or integer op, so a loop over it vectorises; no FMA is used, so the scalar and the

@@ -348,3 +348,31 @@ fn f32_exp_kernel_is_accurate_over_its_range() {
     assert!(88.72f32.exp_kernel().is_finite());
     assert!((-87.3f32).exp_kernel() > 0.0);
 }
+
+/// The f32 tanh of GELU's hot loop against f64 tanh: absolute error ≤ 3e-7 everywhere (what
+/// 1 + tanh u and 1 − tanh² u need), relative error ≤ 1e-6 near 0, odd, ±1 in the tails, NaN
+/// kept.
+#[test]
+fn f32_tanh_kernel_is_accurate_over_its_range() {
+    use autograd::Float;
+    let (mut worst_abs, mut worst_rel_small) = (0.0f64, 0.0f64);
+    let mut x = -12.0f32;
+    while x <= 12.0 {
+        let (a, b) = (x.tanh_kernel() as f64, (x as f64).tanh());
+        worst_abs = worst_abs.max((a - b).abs());
+        if x.abs() < 0.3 && x != 0.0 {
+            worst_rel_small = worst_rel_small.max(((a - b) / b).abs());
+        }
+        assert_eq!(x.tanh_kernel(), -(-x).tanh_kernel(), "odd at {x}");
+        x += 1.37e-4;
+    }
+    assert!(worst_abs < 3e-7, "worst absolute error {worst_abs:e}");
+    assert!(
+        worst_rel_small < 1e-6,
+        "worst relative error near 0 {worst_rel_small:e}"
+    );
+    assert_eq!(1e-30f32.tanh_kernel(), 1e-30);
+    assert_eq!(100.0f32.tanh_kernel(), 1.0);
+    assert_eq!((-100.0f32).tanh_kernel(), -1.0);
+    assert!(f32::NAN.tanh_kernel().is_nan());
+}

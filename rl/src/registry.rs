@@ -112,6 +112,7 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::dida::DIDA,
     &crate::algorithms::belief_sac::DFBT_SAC,
     &crate::algorithms::belief_sac::D_SAC,
+    &crate::algorithms::vdpo::VDPO,
     &crate::algorithms::ad_ql::AD_QL,
     &crate::algorithms::ad_ql::A_QL,
 ];

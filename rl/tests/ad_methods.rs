@@ -82,6 +82,8 @@ impl Sample {
             masks: None,
             features: None,
             next_features: None,
+            unseen_states: None,
+            unseen_counts: None,
         }
     }
     fn bootstrap(&self) -> f32 {

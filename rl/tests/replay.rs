@@ -89,6 +89,7 @@ fn probe_run(
             bootstrap: None,
             window: None,
             features: None,
+            unseen_states: false,
         },
         seen: Vec::new(),
     };

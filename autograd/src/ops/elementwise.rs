@@ -139,7 +139,7 @@ impl<'a, T: Float> Graph<'a, T> {
             UnaryOp::GeluTanh => {
                 let (c, k) = (T::from_f64(GELU_C), T::from_f64(GELU_K));
                 map1(&mut out, xs, |v| {
-                    T::HALF * v * (T::ONE + (c * (v + k * v * v * v)).tanh())
+                    T::HALF * v * (T::ONE + (c * (v + k * v * v * v)).tanh_kernel())
                 })
             }
             UnaryOp::GeluErf => {

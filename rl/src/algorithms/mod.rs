@@ -11,3 +11,4 @@ pub mod dcac;
 pub mod dida;
 pub mod dqn;
 pub mod sac;
+pub mod vdpo;

@@ -584,3 +584,27 @@ impl SacCore {
         self.temperature.load(dir, &format!("{prefix}log_alpha"))
     }
 }
+
+/// KL(N(μ₁, σ₁) ‖ N(μ₂, σ₂)) elementwise, from means and log-stds:
+/// log(σ₂/σ₁) + (σ₁² + (μ₁ − μ₂)²) / (2σ₂²) − ½ (VDPO's behaviour cloning, §13).
+pub fn gaussian_kl<T: Float>(
+    g: &mut Graph<'_, T>,
+    mean1: Var,
+    log_std1: Var,
+    mean2: Var,
+    log_std2: Var,
+) -> Var {
+    let log_ratio = g.sub(log_std2, log_std1);
+    let two_ls1 = g.mul_scalar(log_std1, T::from_f64(2.0));
+    let var1 = g.exp(two_ls1);
+    let dm = g.sub(mean1, mean2);
+    let dm2 = g.square(dm);
+    let num = g.add(var1, dm2);
+    // 1 / (2σ₂²) = ½ exp(−2 log σ₂)
+    let m2ls2 = g.mul_scalar(log_std2, T::from_f64(-2.0));
+    let inv = g.exp(m2ls2);
+    let frac = g.mul(num, inv);
+    let frac = g.mul_scalar(frac, T::from_f64(0.5));
+    let kl = g.add(log_ratio, frac);
+    g.add_scalar(kl, T::from_f64(-0.5))
+}

@@ -148,6 +148,12 @@ pub struct Columns {
     /// those of the next decision: a sample gets f_d and f_{d+m}.
     #[serde(default)]
     pub features: Option<usize>,
+    /// The true states the view x_d has not seen, s_{k−c+1}, …, s_k (c = min(k, Δ) actions
+    /// in flight), left-aligned in `[B, Δ, |S|]` with their count c per sample: the targets
+    /// of a belief over the view (VDPO's belief head, §13) and the states at which each of
+    /// its positions is cloned. Constant observation delays only (no action delay).
+    #[serde(default)]
+    pub unseen_states: bool,
 }
 
 /// Prioritised replay's priority of a sample.
@@ -234,6 +240,10 @@ pub struct Batch {
     /// `Columns::features`: f_d and f_{d+m} `[B, width]`.
     pub features: Option<Tensor>,
     pub next_features: Option<Tensor>,
+    /// `Columns::unseen_states`: `[B, Δ, |S|]`, zeros past each sample's count.
+    pub unseen_states: Option<Tensor>,
+    /// How many of a sample's unseen states are real (c = min(k, Δ)).
+    pub unseen_counts: Option<Vec<usize>>,
 }
 
 macro_rules! column {
@@ -260,6 +270,7 @@ impl Batch {
     column!(next_aux_view, "next auxiliary view");
     column!(features, "features column");
     column!(next_features, "next features column");
+    column!(unseen_states, "unseen-states column");
     pub fn len(&self) -> usize {
         self.slots.len()
     }
@@ -384,6 +395,11 @@ impl Replay {
         }
         let c = cfg.capacity;
         let random = matches!(cfg.layout, ViewLayout::Random { .. });
+        assert!(
+            !cfg.columns.unseen_states
+                || matches!(cfg.layout, ViewLayout::Constant { action_delay: 0, obs_delay } if obs_delay > 0),
+            "Replay: the unseen-states column needs a constant observation delay and no action delay"
+        );
         let per = cfg.prioritized.map(|(alpha, kind)| Per {
             alpha,
             kind,
@@ -903,6 +919,12 @@ impl Replay {
         let mut masks = Vec::new();
         let fw = cols.features.unwrap_or(0);
         let (mut feats, mut next_feats) = (cap_of(fw > 0, fw), cap_of(fw > 0, fw));
+        let obs_delay = match self.cfg.layout {
+            ViewLayout::Constant { obs_delay, .. } => obs_delay,
+            ViewLayout::Random { .. } => 0,
+        };
+        let mut unseen = cap_of(cols.unseen_states, obs_delay * sd);
+        let mut unseen_counts = Vec::new();
         let delta = self.cfg.layout.actions_in_view();
         for (i, &slot) in slots.iter().enumerate() {
             let n = lengths.map_or(n, |ls| ls[i]);
@@ -948,6 +970,15 @@ impl Replay {
                 let bits = self.masks[slot];
                 masks.extend((0..bm.members).map(|i| ((bits >> i) & 1) as f32));
             }
+            if cols.unseen_states {
+                // x_d saw s_{k−c}; the actions in flight lead to s_{k−c+1}, …, s_k
+                let c = (k as usize).min(obs_delay);
+                for i in 0..c as u64 {
+                    unseen.extend_from_slice(self.state_at(e, k - c as u64 + 1 + i));
+                }
+                unseen.resize(unseen.len() + (obs_delay - c) * sd, 0.0);
+                unseen_counts.push(c);
+            }
             if fw > 0 {
                 feats.extend_from_slice(&self.features[slot * fw..(slot + 1) * fw]);
                 next_feats.extend_from_slice(&self.next_features[end * fw..(end + 1) * fw]);
@@ -978,6 +1009,10 @@ impl Replay {
             next_features: cols
                 .features
                 .map(|_| t(std::mem::take(&mut next_feats), fw)),
+            unseen_states: cols
+                .unseen_states
+                .then(|| Tensor::from_vec([b, obs_delay, sd], std::mem::take(&mut unseen))),
+            unseen_counts: cols.unseen_states.then_some(unseen_counts),
         }
     }
 
