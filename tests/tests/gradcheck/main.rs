@@ -14,3 +14,4 @@ mod matmul;
 mod property;
 mod reduce;
 mod structural;
+mod vdpo;
