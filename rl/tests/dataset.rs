@@ -402,3 +402,95 @@ print(d["observations"].shape, d["terminals"].dtype, "%08x" % c == m["checksum"]
     assert_eq!(code, 0, "{err}");
     assert_eq!(stdout.trim(), "(777, 3) uint8 True random");
 }
+
+/// A belief file that is not one, is of the other kind, or does not fit the env's delay: a
+/// one-line error, exit 2, and no run folder.
+#[test]
+fn a_wrong_belief_file_is_a_one_line_error() {
+    let dir = tmp("belief-errors");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let data = dir.join("d.safetensors");
+    random_pendulum(2_000, 5).save(&data).unwrap();
+    let small = dir.join("small.toml");
+    std::fs::write(
+        &small,
+        "[belief]\nae_hidden = 8\nlatent = 8\nd_model = 8\nlayers = 1\nheads = 1\nd_ff = 8\ndynamics_hidden = [8]\n[train]\nbatch_size = 8\neval_every = 2\neval_windows = 20\n",
+    )
+    .unwrap();
+    for kind in ["transformer", "recursive"] {
+        let out = dir.join(format!("{kind}.safetensors"));
+        let (code, stdout, err) = delayrl(&[
+            "belief",
+            "train",
+            "--dataset",
+            &s(&data),
+            "--kind",
+            kind,
+            "--delay",
+            "8",
+            "--steps",
+            "2",
+            "--config",
+            &s(&small),
+            "--out",
+            &s(&out),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(stdout.contains("held-out MSE"), "{stdout}");
+    }
+    let cases = [
+        (
+            "dfbt-sac",
+            "pendulum:delay=8",
+            data.clone(),
+            "not a belief model",
+        ),
+        (
+            "dfbt-sac",
+            "pendulum:delay=8",
+            dir.join("recursive.safetensors"),
+            "a recursive belief; dfbt-sac uses a transformer one",
+        ),
+        (
+            "d-sac",
+            "pendulum:delay=16",
+            dir.join("recursive.safetensors"),
+            "forecasts at most 8 steps",
+        ),
+        (
+            "dfbt-sac",
+            "pendulum:delay=4",
+            dir.join("transformer.safetensors"),
+            "n ≤ Δ = 4",
+        ),
+        (
+            "dfbt-sac",
+            "pendulum:delay=8",
+            dir.join("missing.safetensors"),
+            "missing.safetensors: no such file",
+        ),
+    ];
+    for (algo, env, belief, needle) in cases {
+        let cfg = dir.join("cfg.toml");
+        std::fs::write(&cfg, format!("[agent]\nbelief = \"{}\"\n", s(&belief))).unwrap();
+        let run = dir.join("run");
+        let (code, _, err) = delayrl(&[
+            "train",
+            "--algo",
+            algo,
+            "--env",
+            env,
+            "--config",
+            &s(&cfg),
+            "--out",
+            &s(&run),
+            "--quiet",
+        ]);
+        assert_eq!(code, 2, "{algo} with {}: {err}", belief.display());
+        assert!(
+            err.contains(needle) && err.trim().lines().count() == 1,
+            "{err}"
+        );
+        assert!(!run.exists(), "a failed run left {}", run.display());
+    }
+}

@@ -199,6 +199,11 @@ fn build_with(
             spec.delay.total()
         )));
     }
+    if !Path::new(&path).is_file() {
+        return Err(RlError::config(format!(
+            "agent.belief = {path}: no such file (train one with `delayrl belief train`)"
+        )));
+    }
     let belief = Belief::load(Path::new(&path))?;
     if belief.cfg.kind != kind {
         return Err(RlError::config(format!(

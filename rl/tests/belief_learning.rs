@@ -1,0 +1,267 @@
+//! Learning tests of the belief methods (algorithms.md §13, §14, §16), seeded, on delayed
+//! Pendulum, with the whole pipeline a user runs: record datasets from a trained run, train
+//! the beliefs offline, then the online learner on the frozen belief. Seeds tried and what
+//! they reached are in docs/learning.md.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("belief_{name}"));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn delayrl(cwd: &Path, args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+        .current_dir(cwd)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn final_eval(dir: &Path) -> f64 {
+    let text = fs::read_to_string(dir.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["final_eval_mean"].as_f64().unwrap()
+}
+
+/// The small belief shape of the CPU tests (the paper's is 10 blocks × 256 wide).
+const SMALL_BELIEF: &str = "[belief]
+ae_hidden = 64
+latent = 64
+d_model = 64
+layers = 2
+heads = 2
+d_ff = 128
+dropout = 0.0
+dynamics_hidden = [128, 128]
+[train]
+batch_size = 128
+lr = 1e-3
+weight_decay = 1e-4
+eval_every = 500
+";
+
+/// DFBT's claim on Δ = 32 Pendulum (1.6 s of delay), end to end:
+/// 1. data: a 12k-step SAC run's policy (expert, 20k transitions) and the uniform policy
+///    (20k), concatenated — D4RL's recipe at Pendulum's scale;
+/// 2. the direct transformer and the recursive model, 1,500 steps each on the same windows:
+///    the transformer's held-out error falls as it trains and ends below constant velocity,
+///    zero-order hold and the recursive model (direct beats recursive);
+/// 3. DFBT-SAC on the frozen transformer beats A-SAC at the same 30k-step budget.
+///
+/// Seeds 1–3 (start=masked, 30k steps; the belief of a 15k-step expert, 2,000 steps):
+/// DFBT-SAC −866, −855, −784; A-SAC −1080, −1062, −967; D-SAC (seed 1) −1248. As here
+/// (12k-step expert, 1,500 belief steps), seed 1: DFBT-SAC −843, A-SAC −1080. Random ≈ −1,400
+/// on the 232-step delayed episodes. The test asserts DFBT-SAC ≥ A-SAC + 100 and ≥ −1,000.
+#[test]
+fn dfbt_sac_beats_a_sac_at_delay_32_and_direct_forecasts_beat_recursive_ones() {
+    let dir = scratch("dfbt");
+    let p = |name: &str| dir.join(name).display().to_string();
+    delayrl(
+        &dir,
+        &[
+            "train",
+            "--algo",
+            "sac",
+            "--env",
+            "pendulum",
+            "--steps",
+            "12000",
+            "--seed",
+            "1",
+            "--quiet",
+            "--out",
+            &p("expert_run"),
+        ],
+    );
+    delayrl(
+        &dir,
+        &[
+            "dataset",
+            "make",
+            "--kind",
+            "expert",
+            "--run",
+            &p("expert_run"),
+            "--steps",
+            "20000",
+            "--out",
+            &p("expert.safetensors"),
+        ],
+    );
+    delayrl(
+        &dir,
+        &[
+            "dataset",
+            "make",
+            "--kind",
+            "random",
+            "--env",
+            "pendulum",
+            "--steps",
+            "20000",
+            "--out",
+            &p("random.safetensors"),
+        ],
+    );
+    delayrl(
+        &dir,
+        &[
+            "dataset",
+            "make",
+            "--kind",
+            "medium-expert",
+            "--from",
+            &p("random.safetensors"),
+            "--from",
+            &p("expert.safetensors"),
+            "--out",
+            &p("mixed.safetensors"),
+        ],
+    );
+    fs::write(dir.join("small.toml"), SMALL_BELIEF).unwrap();
+    let errors = |out: &str| -> Vec<(f64, f64, f64)> {
+        out.lines()
+            .filter(|l| l.starts_with("step"))
+            .map(|l| {
+                let nums: Vec<f64> = l
+                    .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+                    .filter_map(|t| t.parse().ok())
+                    .collect();
+                // step, model, zero-order hold, constant velocity
+                (nums[1], nums[2], nums[3])
+            })
+            .collect()
+    };
+    let train_belief = |kind: &str| {
+        delayrl(
+            &dir,
+            &[
+                "belief",
+                "train",
+                "--dataset",
+                &p("mixed.safetensors"),
+                "--kind",
+                kind,
+                "--delay",
+                "32",
+                "--steps",
+                "1500",
+                "--config",
+                &p("small.toml"),
+                "--out",
+                &p(&format!("{kind}.safetensors")),
+            ],
+        )
+    };
+    let (direct, recursive) = std::thread::scope(|s| {
+        let r = s.spawn(|| train_belief("recursive"));
+        (train_belief("transformer"), r.join().unwrap())
+    });
+    let (d, r) = (errors(&direct), errors(&recursive));
+    let (first, last) = (d[0].0, d[d.len() - 1]);
+    let report = format!("direct {d:?}\nrecursive {r:?}");
+    assert!(
+        last.0 < 0.7 * first,
+        "the direct model's error did not fall: {report}"
+    );
+    assert!(
+        last.0 < last.1 && last.0 < last.2,
+        "direct vs model-free references: {report}"
+    );
+    assert!(
+        last.0 < 0.5 * r[r.len() - 1].0,
+        "direct vs recursive: {report}"
+    );
+
+    fs::write(
+        dir.join("dfbt.toml"),
+        format!("[agent]\nbelief = \"{}\"\n", p("transformer.safetensors")),
+    )
+    .unwrap();
+    let env = "pendulum:delay=32,start=masked";
+    // the two runs side by side (one core each)
+    std::thread::scope(|s| {
+        let a = s.spawn(|| {
+            delayrl(
+                &dir,
+                &[
+                    "train",
+                    "--algo",
+                    "a-sac",
+                    "--env",
+                    env,
+                    "--seed",
+                    "1",
+                    "--quiet",
+                    "--out",
+                    &p("a_sac"),
+                ],
+            )
+        });
+        delayrl(
+            &dir,
+            &[
+                "train",
+                "--algo",
+                "dfbt-sac",
+                "--env",
+                env,
+                "--config",
+                &p("dfbt.toml"),
+                "--seed",
+                "1",
+                "--quiet",
+                "--out",
+                &p("dfbt_sac"),
+            ],
+        );
+        a.join().unwrap();
+    });
+    let (dfbt, a_sac) = (
+        final_eval(&dir.join("dfbt_sac")),
+        final_eval(&dir.join("a_sac")),
+    );
+    let report = format!("DFBT-SAC {dfbt:.0}, A-SAC {a_sac:.0} at Δ = 32, 30k steps");
+    eprintln!("{report}");
+    assert!(dfbt >= -1000.0 && dfbt >= a_sac + 100.0, "{report}");
+}
+
+/// VDPO on Δ = 5 Pendulum (the Pendulum preset's CPU-sized model): beyond random by far at
+/// 8k steps (3k of learning). Seeds 1–3 at 8k steps: −190, −371, −100 (at 10k: −190, −142,
+/// −100); random ≈ −1,230. Asserts ≥ −500 on seed 1.
+#[test]
+fn vdpo_learns_delayed_pendulum_at_delay_5() {
+    let dir = scratch("vdpo");
+    let out = dir.join("vdpo").display().to_string();
+    delayrl(
+        &dir,
+        &[
+            "train",
+            "--algo",
+            "vdpo",
+            "--env",
+            "pendulum:delay=5,start=masked",
+            "--steps",
+            "8000",
+            "--seed",
+            "1",
+            "--quiet",
+            "--out",
+            &out,
+        ],
+    );
+    let ret = final_eval(&dir.join("vdpo"));
+    eprintln!("VDPO at Δ = 5, 8k steps: {ret:.0}");
+    assert!(ret >= -500.0, "VDPO at Δ = 5, 8k steps: {ret:.0}");
+}
