@@ -610,6 +610,8 @@ pub enum Kind {
     MediumReplay,
     Expert,
     MediumExpert,
+    /// Any files concatenated (DFBT trains its belief on random + medium + expert).
+    Mixed,
 }
 
 impl Kind {
@@ -620,6 +622,7 @@ impl Kind {
             Kind::MediumReplay => "medium-replay",
             Kind::Expert => "expert",
             Kind::MediumExpert => "medium-expert",
+            Kind::Mixed => "mixed",
         }
     }
 }
@@ -685,6 +688,21 @@ pub fn make(args: &MakeArgs) -> Result<Dataset, RlError> {
         (None, Kind::Expert) => Some(final_return(need_run()?)?),
         (None, _) => None,
     };
+    if args.kind == Kind::Mixed {
+        if args.from.len() < 2 {
+            return Err(RlError::config(
+                "--kind mixed needs two or more --from FILE (concatenated in that order)",
+            ));
+        }
+        let mut out = Dataset::load(&args.from[0])?;
+        for f in &args.from[1..] {
+            out = Dataset::concat(&out, &Dataset::load(f)?, "mixed")?;
+        }
+        if expert_return.is_some() {
+            out.info.expert_return = expert_return;
+        }
+        return Ok(out);
+    }
     if args.kind == Kind::MediumExpert {
         let [medium, expert] = args.from.as_slice() else {
             return Err(RlError::config(

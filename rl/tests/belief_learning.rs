@@ -7,6 +7,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use rl::replay::Replay;
+
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("belief_{name}"));
     let _ = fs::remove_dir_all(&dir);
@@ -237,13 +239,108 @@ fn dfbt_sac_beats_a_sac_at_delay_32_and_direct_forecasts_beat_recursive_ones() {
     assert!(dfbt >= -1000.0 && dfbt >= a_sac + 100.0, "{report}");
 }
 
-/// VDPO on Δ = 5 Pendulum (the Pendulum preset's CPU-sized model): beyond random by far at
-/// 8k steps (3k of learning). Seeds 1–3 at 8k steps: −190, −371, −100 (at 10k: −190, −142,
-/// −100); random ≈ −1,230. Asserts ≥ −500 on seed 1.
+/// The delayed policy's mean action at every valid position of `batch` against the
+/// reference policy's at the state that position is cloned from, mean |a_Δ − a_ref|.
+fn cloning_gap(
+    vdpo: &rl::algorithms::vdpo::Vdpo,
+    model: &rl::algorithms::vdpo::DelayedTransformer,
+    batch: &rl::replay::Batch,
+) -> f64 {
+    use autograd::{Graph, Tensor};
+    let (sd, delay) = (3, 5);
+    let view = batch.view();
+    let counts = batch.unseen_counts.as_ref().unwrap();
+    let w = view.dims()[1];
+    let mut gap = (0.0, 0usize);
+    for (i, &c) in counts.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        let row = &view.data()[i * w..(i + 1) * w];
+        let mut g = Graph::inference();
+        let o = g.constant(Tensor::from_vec([1, sd], row[..sd].to_vec()));
+        let a = g.constant(Tensor::from_vec([1, c, 1], row[w - c..].to_vec()));
+        let h = model.trunk(&mut g, o, a, None);
+        let (mean, _) = model.policy(&mut g, h, vdpo.reference.head.log_std);
+        let a_delta = vdpo.reference.head.deterministic(&mut g, mean);
+        let s = &batch.unseen_states().data()[i * delay * sd..(i * delay + c) * sd];
+        let sv = g.constant(Tensor::from_vec([c, sd], s.to_vec()));
+        let a_ref = vdpo
+            .reference
+            .actor
+            .mean_action(&mut g, &vdpo.reference.head, sv);
+        for (x, y) in g.data(a_delta).iter().zip(g.data(a_ref)) {
+            gap.0 += (x - y).abs() as f64;
+            gap.1 += 1;
+        }
+    }
+    gap.0 / gap.1 as f64
+}
+
+/// VDPO on Δ = 5 Pendulum with the Pendulum preset (a CPU-sized model), in process:
+/// - it learns: beyond random by far at 8k steps (3k of learning). Seeds 1–3 at 8k: −190,
+///   −371, −100 (at 10k: −190, −142, −100); random ≈ −1,230. Asserts ≥ −500 on seed 1;
+/// - the KL phase clones π_ref into π_Δ: on hindsight samples, π_Δ's mean actions are closer
+///   to π_ref's at the states they are cloned from than an untrained transformer's are (at
+///   most half the gap).
 #[test]
-fn vdpo_learns_delayed_pendulum_at_delay_5() {
-    let dir = scratch("vdpo");
-    let out = dir.join("vdpo").display().to_string();
+fn vdpo_learns_delayed_pendulum_at_delay_5_and_clones_its_reference() {
+    use rl::algorithms::sac::SacConfig;
+    use rl::algorithms::vdpo::{DelayedModelConfig, DelayedTransformer, Vdpo};
+    use rl::learner::Learner;
+    use rl::registry::typed;
+    use rl::trainer::{OffPolicyConfig, Trainer, agent_dims};
+    let env = "pendulum:delay=5,start=masked";
+    let preset = rl::run::RunConfig::preset("vdpo", env).unwrap();
+    let mut cfg: OffPolicyConfig = typed(&preset.trainer, "[trainer]").unwrap();
+    cfg.total_steps = 8_000;
+    cfg.seed = 1;
+    let mut agent_table = preset.agent.clone();
+    let model_table = match agent_table.remove("delayed") {
+        Some(toml::Value::Table(t)) => t,
+        _ => panic!("the preset has [agent.delayed]"),
+    };
+    let sac: SacConfig = typed(&agent_table, "[agent]").unwrap();
+    let model_cfg: DelayedModelConfig = typed(&model_table, "[agent.delayed]").unwrap();
+    let spec = envs::EnvSpec::parse(env).unwrap();
+    let dims = agent_dims(&spec).unwrap();
+    let vdpo = Vdpo::for_env(&dims, 5, sac, model_cfg.clone(), cfg.seed).unwrap();
+    let mut t = Trainer::new(&spec, vdpo, &cfg).unwrap();
+    t.run_until(cfg.total_steps, &mut |_, _| Ok(())).unwrap();
+    let ret = t.evaluations().last().unwrap().mean;
+    eprintln!("VDPO at Δ = 5, 8k steps: {ret:.0}");
+    assert!(ret >= -500.0, "VDPO at Δ = 5, 8k steps: {ret:.0}");
+
+    let mut rng = <rand::rngs::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(7);
+    let mut replay = Replay::new(t.replay().config().clone());
+    let tmp = scratch("vdpo_replay").join("replay.bin");
+    t.replay().save(&tmp).unwrap();
+    replay.restore(&tmp).unwrap();
+    let batch = replay.sample(256, &mut rng);
+    let untrained: DelayedTransformer = DelayedTransformer::new(
+        &model_cfg,
+        5,
+        3,
+        1,
+        &mut <rand::rngs::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(99),
+    );
+    let (after, before) = (
+        cloning_gap(&t.agent, &t.agent.delayed, &batch),
+        cloning_gap(&t.agent, &untrained, &batch),
+    );
+    eprintln!("mean |a_Δ − a_ref|: trained {after:.3}, untrained {before:.3}");
+    assert!(
+        after <= 0.5 * before,
+        "trained {after:.3}, untrained {before:.3}"
+    );
+}
+
+/// `train --algo vdpo` through the registry (a short smoke run), and the env settings it
+/// refuses: no masked start, an action delay.
+#[test]
+fn vdpo_runs_from_the_command_line_and_refuses_what_it_cannot_read() {
+    let dir = scratch("vdpo_cli");
+    let out = dir.join("run").display().to_string();
     delayrl(
         &dir,
         &[
@@ -251,17 +348,34 @@ fn vdpo_learns_delayed_pendulum_at_delay_5() {
             "--algo",
             "vdpo",
             "--env",
-            "pendulum:delay=5,start=masked",
+            "pendulum:delay=3,start=masked",
             "--steps",
-            "8000",
+            "600",
             "--seed",
-            "1",
+            "2",
             "--quiet",
             "--out",
             &out,
         ],
     );
-    let ret = final_eval(&dir.join("vdpo"));
-    eprintln!("VDPO at Δ = 5, 8k steps: {ret:.0}");
-    assert!(ret >= -500.0, "VDPO at Δ = 5, 8k steps: {ret:.0}");
+    assert!(dir.join("run/checkpoint").is_dir());
+    for env in [
+        "pendulum:delay=3",
+        "pendulum:delay=3,action_delay=1,start=masked",
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+            .current_dir(&dir)
+            .args([
+                "train", "--algo", "vdpo", "--env", env, "--steps", "600", "--quiet", "--out",
+                "bad",
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{env}: {err}");
+        assert!(
+            err.contains("VDPO") && !dir.join("bad").exists(),
+            "{env}: {err}"
+        );
+    }
 }

@@ -194,7 +194,7 @@ struct TrainArgs {
 enum DatasetCommand {
     /// Record a dataset with D4RL's recipe (docs/datasets.md): random (uniform policy),
     /// medium / expert (a run's policy with its own noise), medium-replay (a run's replay),
-    /// medium-expert (two files concatenated).
+    /// medium-expert (two files concatenated), mixed (any files concatenated).
     Make {
         #[arg(long, value_enum)]
         kind: KindArg,
@@ -208,7 +208,7 @@ enum DatasetCommand {
         /// expert dataset's own --run by default).
         #[arg(long)]
         expert_run: Option<PathBuf>,
-        /// medium-expert: the medium file, then the expert file.
+        /// medium-expert: the medium file, then the expert file; mixed: every file, in order.
         #[arg(long)]
         from: Vec<PathBuf>,
         /// Transitions to record (random, medium, expert).
@@ -267,6 +267,7 @@ enum KindArg {
     MediumReplay,
     Expert,
     MediumExpert,
+    Mixed,
 }
 
 /// `dataset make`: check, record, then write atomically.
@@ -656,6 +657,7 @@ fn main() -> ExitCode {
                     KindArg::MediumReplay => rl::dataset::Kind::MediumReplay,
                     KindArg::Expert => rl::dataset::Kind::Expert,
                     KindArg::MediumExpert => rl::dataset::Kind::MediumExpert,
+                    KindArg::Mixed => rl::dataset::Kind::Mixed,
                 };
                 let args = rl::dataset::MakeArgs {
                     kind,
