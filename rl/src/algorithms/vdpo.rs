@@ -38,10 +38,7 @@ use autograd::{Float, Graph, Tensor, Var};
 use envs::{Action, AgentView, PrivilegedView, StartPolicy};
 use nn::heads::{LogStd, standard_normal};
 use nn::optim::{Adam, AdamConfig, Optimizer};
-use nn::{
-    AttentionMask, BlockConfig, Dropout, Init, LayerNorm, LearnedPositions, Linear,
-    TransformerEncoder, impl_module,
-};
+use nn::{Linear, impl_module};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{Rng, RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -49,7 +46,8 @@ use toml::{Table, Value};
 
 use crate::RlError;
 use crate::algorithms::sac::SacConfig;
-use crate::belief::masked_mse;
+use crate::belief::direct::{CausalTrunk, TRUNK_INIT, state_action_tokens};
+use crate::belief::{masked_mse, view_input};
 use crate::common::sac::{GaussianActor, SacCore, SacInputs, gaussian_kl, min_q};
 use crate::common::{load_net, load_opt, save_net, save_opt};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, PrivilegedPolicy, UpdateContext};
@@ -130,16 +128,13 @@ pub struct DelayedTransformer<T: Float = f32> {
     pub state_embed: Linear<T>,
     pub action_embed: Linear<T>,
     pub token: Linear<T>,
-    pub positions: LearnedPositions<T>,
-    pub ln_in: LayerNorm<T>,
-    pub blocks: TransformerEncoder<T>,
+    pub trunk: CausalTrunk<T>,
     /// W_b: the belief head.
     pub belief_head: Linear<T>,
     /// The policy head: MLP → mean and raw log-std.
     pub policy_head: GaussianActor<T>,
-    pub dropout: Dropout,
 }
-impl_module!(DelayedTransformer<T> { state_embed, action_embed, token, positions, ln_in, blocks, belief_head, policy_head });
+impl_module!(DelayedTransformer<T> { state_embed, action_embed, token, trunk, belief_head, policy_head });
 
 impl<T: Float> DelayedTransformer<T> {
     pub fn new(
@@ -150,27 +145,18 @@ impl<T: Float> DelayedTransformer<T> {
         rng: &mut impl Rng,
     ) -> Self {
         // N(0, 0.02) weights, zero biases (§13)
-        let init = Init::Normal { std: 0.02 };
-        let d = cfg.d_model;
-        let block = BlockConfig {
-            d_model: d,
-            heads: cfg.heads,
-            d_ff: cfg.d_ff,
-            dropout: cfg.dropout,
-            activation: nn::Activation::Gelu,
-            init,
-            norm_first: true,
-        };
+        let (init, d) = (TRUNK_INIT, cfg.d_model);
+        let state_embed = Linear::new(state_dim, d, true, init, rng);
+        let action_embed = Linear::new(action_dim, d, true, init, rng);
+        let token = Linear::new(2 * d, d, true, init, rng);
+        let trunk = CausalTrunk::new(d, cfg.layers, cfg.heads, cfg.d_ff, cfg.dropout, delay, rng);
         DelayedTransformer {
-            state_embed: Linear::new(state_dim, d, true, init, rng),
-            action_embed: Linear::new(action_dim, d, true, init, rng),
-            token: Linear::new(2 * d, d, true, init, rng),
-            positions: LearnedPositions::new(delay, d, rng),
-            ln_in: LayerNorm::new(d),
-            blocks: TransformerEncoder::new(cfg.layers, &block, rng),
+            state_embed,
+            action_embed,
+            token,
+            trunk,
             belief_head: Linear::new(d, state_dim, true, init, rng),
             policy_head: GaussianActor::new(d, &cfg.policy_hidden, action_dim, init, rng),
-            dropout: Dropout::new(cfg.dropout),
         }
     }
 
@@ -182,25 +168,13 @@ impl<T: Float> DelayedTransformer<T> {
         g: &mut Graph<'a, T>,
         observed: Var,
         actions: Var,
-        mut train_rng: Option<&mut dyn rand::Rng>,
+        train_rng: Option<&mut dyn rand::Rng>,
     ) -> Var {
-        let sa = g.shape(actions);
-        let (b, t) = (sa.dim(0), sa.dim(1));
         let ws = self.state_embed.forward(g, observed);
-        let d = g.shape(ws).dim(1);
-        let ws = g.unsqueeze(ws, 1);
-        let ws = g.broadcast_to(ws, [b, t, d]);
         let wa = self.action_embed.forward(g, actions);
-        let e = g.concat_last(&[ws, wa]);
+        let e = state_action_tokens(g, ws, wa);
         let e = self.token.forward(g, e);
-        let e = self.positions.forward(g, e);
-        let e = self.ln_in.forward(g, e);
-        let e = match train_rng.as_mut() {
-            Some(r) => self.dropout.forward(g, e, Some(&mut **r)),
-            None => e,
-        };
-        self.blocks
-            .forward(g, e, AttentionMask::causal(), train_rng)
+        self.trunk.forward(g, e, train_rng)
     }
 
     /// π_Δ at every position: (mean, log σ) `[B·T, |A|]` of the pre-tanh Gaussian.
@@ -394,16 +368,7 @@ impl Vdpo {
     /// c − 1; a random action when none is in flight (t = 0).
     pub fn act_delayed(&self, view: &AgentView, explore: bool, rng: &mut impl Rng) -> Vec<f32> {
         let ad = self.action_dim();
-        let (observed, actions): (&[f32], &[f32]) = match &view.fresh {
-            Some((d, s)) => (s, &view.actions[view.actions.len() - d * ad..]),
-            None => {
-                let real = view.mask.iter().filter(|&&m| m).count();
-                (
-                    &view.observed,
-                    &view.actions[view.actions.len() - real * ad..],
-                )
-            }
-        };
+        let (observed, actions) = view_input(view, ad);
         let c = actions.len() / ad;
         let head = &self.reference.head;
         if c == 0 {

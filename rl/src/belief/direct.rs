@@ -60,6 +60,78 @@ impl rand::TryRng for RngRef<'_> {
     }
 }
 
+/// The causal trunk of the belief transformers (DFBT's and VDPO's):
+/// h = LN_f(Blocks_causal(Drop(LN_0(e + E_pos)))) over tokens e `[B, T, d]`, pre-LN blocks with
+/// a GELU MLP, GPT-2 / DFBT initialisation (N(0, 0.02) weights, zero biases).
+#[derive(Clone, Debug)]
+pub struct CausalTrunk<T: Float = f32> {
+    pub positions: LearnedPositions<T>,
+    pub ln_in: LayerNorm<T>,
+    pub blocks: TransformerEncoder<T>,
+    pub dropout: Dropout,
+}
+impl_module!(CausalTrunk<T> { positions, ln_in, blocks });
+
+/// The trunk's initialisation, which its token projections share.
+pub const TRUNK_INIT: Init = Init::Normal { std: 0.02 };
+
+impl<T: Float> CausalTrunk<T> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        d_model: usize,
+        layers: usize,
+        heads: usize,
+        d_ff: usize,
+        dropout: f64,
+        max_len: usize,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let block = BlockConfig {
+            d_model,
+            heads,
+            d_ff,
+            dropout,
+            activation: Activation::Gelu,
+            init: TRUNK_INIT,
+            norm_first: true,
+        };
+        CausalTrunk {
+            positions: LearnedPositions::new(max_len, d_model, rng),
+            ln_in: LayerNorm::new(d_model),
+            blocks: TransformerEncoder::new(layers, &block, rng),
+            dropout: Dropout::new(dropout),
+        }
+    }
+
+    /// h `[B, T, d]` from tokens `[B, T, d]`; `train_rng: None` = evaluation (no dropout).
+    pub fn forward<'a>(
+        &'a self,
+        g: &mut Graph<'a, T>,
+        tokens: Var,
+        mut train_rng: Option<&mut dyn rand::Rng>,
+    ) -> Var {
+        let h = self.positions.forward(g, tokens);
+        let h = self.ln_in.forward(g, h);
+        let h = match train_rng.as_mut() {
+            Some(r) => self.dropout.forward(g, h, Some(&mut **r)),
+            None => h,
+        };
+        self.blocks
+            .forward(g, h, AttentionMask::causal(), train_rng)
+    }
+}
+
+/// [e_s ; e_a,i] per position: the state embedding `[B, d_s]` repeated along the actions'
+/// embeddings `[B, T, d_a]`, giving `[B, T, d_s + d_a]`.
+pub fn state_action_tokens<T: Float>(g: &mut Graph<'_, T>, state: Var, actions: Var) -> Var {
+    let sa = g.shape(actions);
+    let (b, t) = (sa.dim(0), sa.dim(1));
+    let ds = g.shape(state).dim(1);
+    let s = g.unsqueeze(state, 1);
+    let s = g.broadcast_to(s, [b, t, ds]);
+    g.concat_last(&[s, actions])
+}
+
 #[derive(Clone, Debug)]
 pub struct DirectForecaster<T: Float = f32> {
     pub encoder: Mlp<T>,
@@ -68,40 +140,34 @@ pub struct DirectForecaster<T: Float = f32> {
     pub action_embed: Linear<T>,
     /// W_h: token projection of [z ; W_a a].
     pub token: Linear<T>,
-    pub positions: LearnedPositions<T>,
-    pub ln_in: LayerNorm<T>,
-    pub blocks: TransformerEncoder<T>,
+    pub trunk: CausalTrunk<T>,
     /// W_o: the latent head.
     pub head: Linear<T>,
-    pub dropout: Dropout,
 }
-impl_module!(DirectForecaster<T> { encoder, decoder, action_embed, token, positions, ln_in, blocks, head });
+impl_module!(DirectForecaster<T> { encoder, decoder, action_embed, token, trunk, head });
 
 impl<T: Float> DirectForecaster<T> {
     pub fn new(cfg: &BeliefConfig, rng: &mut impl Rng) -> Self {
         let (encoder, decoder) = autoencoder(cfg, rng);
-        // GPT-2 / DFBT initialisation: N(0, 0.02) weights, zero biases
-        let init = Init::Normal { std: 0.02 };
-        let d = cfg.d_model;
-        let block = BlockConfig {
-            d_model: d,
-            heads: cfg.heads,
-            d_ff: cfg.d_ff,
-            dropout: cfg.dropout,
-            activation: Activation::Gelu,
-            init,
-            norm_first: true,
-        };
+        let (init, d) = (TRUNK_INIT, cfg.d_model);
+        let action_embed = Linear::new(cfg.action_dim, d, true, init, rng);
+        let token = Linear::new(cfg.latent + d, d, true, init, rng);
+        let trunk = CausalTrunk::new(
+            d,
+            cfg.layers,
+            cfg.heads,
+            cfg.d_ff,
+            cfg.dropout,
+            cfg.delay,
+            rng,
+        );
         DirectForecaster {
             encoder,
             decoder,
-            action_embed: Linear::new(cfg.action_dim, d, true, init, rng),
-            token: Linear::new(cfg.latent + d, d, true, init, rng),
-            positions: LearnedPositions::new(cfg.delay, d, rng),
-            ln_in: LayerNorm::new(d),
-            blocks: TransformerEncoder::new(cfg.layers, &block, rng),
+            action_embed,
+            token,
+            trunk,
             head: Linear::new(d, cfg.latent, true, init, rng),
-            dropout: Dropout::new(cfg.dropout),
         }
     }
 
@@ -111,26 +177,13 @@ impl<T: Float> DirectForecaster<T> {
         g: &mut Graph<'a, T>,
         s0: Var,
         actions: Var,
-        mut train_rng: Option<&mut dyn rand::Rng>,
+        train_rng: Option<&mut dyn rand::Rng>,
     ) -> Var {
-        let sa = g.shape(actions);
-        let (b, t) = (sa.dim(0), sa.dim(1));
         let z = self.encoder.forward(g, s0);
-        let dz = g.shape(z).dim(1);
-        let z = g.unsqueeze(z, 1);
-        let z = g.broadcast_to(z, [b, t, dz]);
         let wa = self.action_embed.forward(g, actions);
-        let tokens = g.concat_last(&[z, wa]);
+        let tokens = state_action_tokens(g, z, wa);
         let h = self.token.forward(g, tokens);
-        let h = self.positions.forward(g, h);
-        let h = self.ln_in.forward(g, h);
-        let h = match train_rng.as_mut() {
-            Some(r) => self.dropout.forward(g, h, Some(&mut **r)),
-            None => h,
-        };
-        let h = self
-            .blocks
-            .forward(g, h, AttentionMask::causal(), train_rng);
+        let h = self.trunk.forward(g, h, train_rng);
         let z_next = self.head.forward(g, h);
         self.decoder.forward(g, z_next)
     }

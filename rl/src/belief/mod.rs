@@ -332,6 +332,20 @@ pub fn windows<T: Float>(
     }
 }
 
+/// What a view holds for a forecast: the freshest state that arrived and the real actions
+/// sent after it (`action_dim` values each) — under i.i.d. staleness s_{t−Δ_t} and the last
+/// Δ_t actions, under the masked start the actions that are not padding.
+pub fn view_input(view: &AgentView, action_dim: usize) -> (&[f32], &[f32]) {
+    let all = &view.actions;
+    match &view.fresh {
+        Some((d, s)) => (s, &all[all.len() - d * action_dim..]),
+        None => {
+            let real = view.mask.iter().filter(|&&m| m).count();
+            (&view.observed, &all[all.len() - real * action_dim..])
+        }
+    }
+}
+
 /// A trained belief: its config, the dataset's normaliser and the forecaster.
 #[derive(Clone, Debug)]
 pub struct Belief {
@@ -354,25 +368,10 @@ impl Belief {
         })
     }
 
-    /// What the view holds for a forecast: the freshest state that arrived and the real
-    /// actions sent after it — under i.i.d. staleness s_{t−Δ_t} and the last Δ_t actions,
-    /// under the masked start the actions that are not padding.
-    pub fn input<'v>(&self, view: &'v AgentView) -> (&'v [f32], &'v [f32]) {
-        let ad = self.cfg.action_dim;
-        let all = &view.actions;
-        match &view.fresh {
-            Some((d, s)) => (s, &all[all.len() - d * ad..]),
-            None => {
-                let real = view.mask.iter().filter(|&&m| m).count();
-                (&view.observed, &all[all.len() - real * ad..])
-            }
-        }
-    }
-
     /// ŝ_t: the forecast of the current state from the view alone (the view's own state
     /// when no action is in flight).
     pub fn current_state(&self, view: &AgentView) -> Vec<f32> {
-        let (s, actions) = self.input(view);
+        let (s, actions) = view_input(view, self.cfg.action_dim);
         let t = actions.len() / self.cfg.action_dim;
         if t == 0 {
             return s.to_vec();

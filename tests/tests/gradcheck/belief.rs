@@ -84,17 +84,10 @@ fn dfbt_direct_forecast_masked_mse() {
             let mut g = Graph::inference();
             let (s0, a) = (g.constant(w.s0.clone()), g.constant(w.actions.clone()));
             let z = model.encoder.forward(&mut g, s0);
-            let dz = g.shape(z).dim(1);
-            let z = g.unsqueeze(z, 1);
-            let z = g.broadcast_to(z, [B, DELAY, dz]);
             let wa = model.action_embed.forward(&mut g, a);
-            let t = g.concat_last(&[z, wa]);
+            let t = rl::belief::direct::state_action_tokens(&mut g, z, wa);
             let h = model.token.forward(&mut g, t);
-            let h = model.positions.forward(&mut g, h);
-            let h = model.ln_in.forward(&mut g, h);
-            let h = model
-                .blocks
-                .forward(&mut g, h, nn::AttentionMask::causal(), None);
+            let h = model.trunk.forward(&mut g, h, None);
             let zn = model.head.forward(&mut g, h);
             let zn = g.reshape(zn, [B * DELAY, cfg.latent]);
             g.value(zn).to_tensor()

@@ -159,7 +159,7 @@ fn vdpo_kl_loss_moves_the_policy_head_only() {
             );
             let grads = g.backward(l);
             let mut trunk_grads = 0;
-            model.blocks.visit(&mut |p| {
+            model.trunk.visit(&mut |p| {
                 if let Some(gp) = grads.of(p) {
                     assert!(
                         gp.data().iter().all(|&x| x == 0.0),
