@@ -411,6 +411,41 @@ pub(crate) fn prepare_out_dir(out: &Path, mode: OutMode) -> Result<(), RlError> 
     fs::create_dir_all(out).map_err(|e| RlError::io(out, e))
 }
 
+/// Whether `name` is the temporary of an atomic write by process `pid`: `.<file>.tmp<pid>`
+/// (`nn::write_atomic`) or `<folder>.tmp<pid>` (`checkpoint::write_dir_atomic`).
+fn is_interrupted_write(name: &str) -> bool {
+    name.rfind(".tmp").is_some_and(|i| {
+        let pid = &name[i + 4..];
+        i > 0 && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+    })
+}
+
+/// Removes, from a run folder about to be resumed, the temporaries of writes that a killed
+/// process never renamed into place (a preempted cell leaves `.curve.svg.tmp<pid>` or a
+/// half-written `checkpoint.tmp<pid>/`): only the run's own process writes in its folder,
+/// and none is running, so they are garbage, and a resumed run's folder ends the same as
+/// an uninterrupted one's.
+fn remove_interrupted_writes(out: &Path) -> Result<(), RlError> {
+    for dir in [out.to_path_buf(), out.join("checkpoint")] {
+        let Ok(entries) = fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.filter_map(Result::ok) {
+            if !is_interrupted_write(&e.file_name().to_string_lossy()) {
+                continue;
+            }
+            let path = e.path();
+            let removed = if path.is_dir() {
+                fs::remove_dir_all(&path)
+            } else {
+                fs::remove_file(&path)
+            };
+            removed.map_err(|err| RlError::io(&path, err))?;
+        }
+    }
+    Ok(())
+}
+
 /// The config of the run saved in `out` (for `--resume`).
 pub fn saved_config(out: &Path) -> Result<RunConfig, RlError> {
     let path = out.join("config.toml");
@@ -477,6 +512,9 @@ pub fn execute_with(
     }
     // 2. the folder
     prepare_out_dir(out, mode)?;
+    if mode == OutMode::Resume {
+        remove_interrupted_writes(out)?;
+    }
     let firewall = learner.firewall();
     nn::write_atomic(
         &files.path("config.toml"),

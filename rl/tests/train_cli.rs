@@ -179,6 +179,12 @@ fn resume_equals_uninterrupted(name: &str, config: &str) {
     };
     run(&whole, "4000", false);
     run(&parts, "2000", false);
+    // what a process killed mid-write leaves (temporaries of atomic writes never renamed
+    // into place): the resumed run removes them and its folder ends as the uninterrupted one
+    fs::write(parts.join(".curve.svg.tmp99999"), "<svg").unwrap();
+    fs::create_dir_all(parts.join("checkpoint.tmp99999")).unwrap();
+    fs::write(parts.join("checkpoint.tmp99999/run.json"), "{").unwrap();
+    fs::write(parts.join("checkpoint/.run.json.tmp4242"), "{").unwrap();
     run(&parts, "4000", true);
     let differs = |a: &[(String, Vec<u8>)], b: &[(String, Vec<u8>)]| -> Vec<String> {
         let mut names = Vec::new();
