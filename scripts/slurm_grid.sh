@@ -5,24 +5,26 @@
 #   NAME=adrl-acrobot DIR=/shared/runs/acrobot FLAGS="--quick --seeds 3" SHARDS=8 \
 #       DELAYRL=/shared/bin/delayrl scripts/slurm_grid.sh
 #
-# Run with bash on a login node, this script submits itself three times (sbatch):
+# Run with bash on a login node, this script submits itself once per phase of the grid
+# (sbatch), then the merge:
 #
-#   pass 1   an array of SHARDS tasks (the #SBATCH --array below, or SHARDS): task i runs
-#            `delayrl reproduce NAME --shard i/SHARDS --out DIR`, i.e. the cells whose index
-#            is i mod SHARDS, in parallel on its CPUs, phase 0 first, then phase 1;
-#   pass 2   the same array again once every pass-1 task has ended (afterany). Finished
-#            cells are skipped, so it only runs what pass 1 could not finish: phase-1 cells
-#            whose phase-0 input (DIDA's expert, another shard's cell) was not finished yet
-#            — delayrl refuses to start those rather than read a run still in progress —
-#            and cells of pass-1 tasks that failed, timed out or were preempted (they resume
-#            from their last checkpoint);
-#   merge    one job after pass 2 succeeded (afterok): `delayrl merge DIR --out DIR` writes
-#            DIR/table.md, table.json and report.html, the bytes a single-process
+#   phase k  an array of SHARDS tasks (the #SBATCH --array below, or SHARDS): task i runs
+#            `delayrl reproduce NAME --phase k --shard i/SHARDS --out DIR`, i.e. the cells of
+#            phase k whose index is i mod SHARDS, in parallel on its CPUs. Phase k starts
+#            once every phase k−1 task has ended (afterany): phase 0 holds the cells that
+#            read no other cell, phase 1 those that read phase 0 (DIDA's expert; DFBT's
+#            datasets from the expert runs), and so on (DFBT: runs → datasets → mixed
+#            dataset → beliefs → learners). A cell whose input is not finished (a task of
+#            the phase before failed or timed out) is refused rather than read half-done;
+#   final    the last phase runs again after it (afterany), so cells of tasks that failed,
+#            timed out or were preempted resume from their last checkpoint; finished cells
+#            are skipped;
+#   merge    one job after the final pass succeeded (afterok): `delayrl merge DIR --out DIR`
+#            writes DIR/table.md, table.json and report.html, the bytes a single-process
 #            `delayrl reproduce NAME --out DIR` writes.
 #
-# A grid without phase-1 cells (adrl-toy, adrl-acrobot) is done after pass 1; its pass 2 only
-# checks that every cell is finished (seconds). If pass 2 or the merge fails, fix the cause
-# and run this script again with the same settings: finished cells are never rerun.
+# If a pass or the merge fails, fix the cause and run this script again with the same
+# settings: finished cells are never rerun.
 #
 # Settings (environment variables; sbatch passes the environment on to the jobs):
 #   NAME     the reproduction (delayrl reproduce --help)                   required
@@ -60,27 +62,28 @@ if [[ -z "${SLURM_JOB_ID:-}" ]]; then
     # check the arguments once, before anything is queued (prints nothing on success)
     "$DELAYRL" reproduce "$NAME" "${flags[@]}" --list-cells >/dev/null
     mkdir -p "$DIR"
+    # the highest phase of the grid's cells (--list-cells prints one JSON object per cell)
+    phases=$("$DELAYRL" reproduce "$NAME" "${flags[@]}" --list-cells |
+        grep -o '"phase":[0-9]*' | cut -d: -f2 | sort -n | tail -1)
     script=$(readlink -f "$0")
     array="--array=0-$((SHARDS - 1))"
-    pass1=$(sbatch --parsable "$array" --export=ALL,PASS=1 "$script")
-    pass2=$(sbatch --parsable "$array" --export=ALL,PASS=2 \
-        --dependency="afterany:${pass1%%;*}" "$script")
+    after=()
+    ids=()
+    for phase in $(seq 0 "$phases") "$phases"; do
+        id=$(sbatch --parsable "$array" --export=ALL,PHASE="$phase" "${after[@]}" "$script")
+        after=(--dependency="afterany:${id%%;*}")
+        ids+=("phase $phase: ${id%%;*}")
+    done
     merge=$(sbatch --parsable --job-name=delayrl-merge --cpus-per-task=1 --time=01:00:00 \
-        --output="slurm-delayrl-merge-%j.out" --dependency="afterok:${pass2%%;*}" \
+        --output="slurm-delayrl-merge-%j.out" --dependency="afterok:${id%%;*}" \
         --wrap="$(printf '%q ' "$DELAYRL" merge "$DIR" --out "$DIR")")
-    echo "submitted: pass 1 ${pass1}, pass 2 ${pass2}, merge ${merge}; the table: $DIR/table.md"
+    echo "submitted: ${ids[*]} (the last twice: the final pass); merge ${merge}; the table: $DIR/table.md"
     exit 0
 fi
 
-# ---- inside an array task: one shard
+# ---- inside an array task: one shard of one phase
 shard="${SLURM_ARRAY_TASK_ID:?run as a job array}/${SLURM_ARRAY_TASK_COUNT:?}"
-cmd=("$DELAYRL" reproduce "$NAME" "${flags[@]}" --shard "$shard" --out "$DIR"
-     --jobs "${SLURM_CPUS_PER_TASK:-1}" --quiet)
-echo "pass ${PASS:-?}, shard $shard on $(hostname): ${cmd[*]}"
-if [[ "${PASS:-2}" == 1 ]]; then
-    # a phase-1 cell whose input another shard has not finished yet ends this pass with an
-    # error (exit 2) after every phase-0 cell of the shard ran; pass 2 runs it
-    "${cmd[@]}" || echo "pass 1, shard $shard: exit $? (pass 2 finishes what is left)"
-else
-    "${cmd[@]}"
-fi
+cmd=("$DELAYRL" reproduce "$NAME" "${flags[@]}" --phase "${PHASE:?}" --shard "$shard"
+     --out "$DIR" --jobs "${SLURM_CPUS_PER_TASK:-1}" --quiet)
+echo "phase $PHASE, shard $shard on $(hostname): ${cmd[*]}"
+"${cmd[@]}"

@@ -513,7 +513,7 @@ impl Default for TrainConfig {
 
 /// Forecast error on held-out windows: the MSE (normalised units) per horizon 1..Δ and
 /// overall, of the model and of the two model-free references.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ForecastError {
     pub step: usize,
     pub model: f64,

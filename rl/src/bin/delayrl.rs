@@ -63,6 +63,10 @@ enum Command {
         /// Run only this cell (Ray tasks; see --list-cells).
         #[arg(long)]
         cell: Option<String>,
+        /// Run only the cells of this phase (a pipeline's step: datasets, beliefs, …; Slurm
+        /// passes; see --list-cells).
+        #[arg(long, conflicts_with = "cell")]
+        phase: Option<u8>,
         /// Print the cells as JSON lines and exit.
         #[arg(long)]
         list_cells: bool,
@@ -480,6 +484,7 @@ fn default_job() -> ExitCode {
         jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
         shard: None,
         cell: None,
+        phase: None,
         force: true,
         progress: Progress::Bar,
     };
@@ -516,6 +521,7 @@ fn main() -> ExitCode {
             jobs,
             shard,
             cell,
+            phase,
             list_cells,
             force,
             quiet,
@@ -593,6 +599,7 @@ fn main() -> ExitCode {
                 jobs,
                 shard,
                 cell,
+                phase,
                 force,
                 progress,
             };

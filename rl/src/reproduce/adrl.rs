@@ -11,9 +11,9 @@
 //!   rollouts, beside the paper's numbers.
 
 use super::grid::{Cell, CellOutcome, GridOptions};
-use super::table::{CurveGroup, Published, ReproTable, Run, Series, Stat, TableCell, TableRow};
+use super::table::{CurveGroup, ReproTable, Run, Series, Stat, TableCell, TableRow};
+use super::walkers::{self, Method, WalkerGrid};
 use crate::RlError;
-use crate::rollout::{FixedPolicy, run_fixed_policy};
 use crate::run::RunConfig;
 
 fn seeds(opts: &GridOptions, full: usize, quick: usize) -> Vec<u64> {
@@ -288,251 +288,52 @@ pub fn acrobot_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTa
 
 // ---------------------------------------------------------------- adrl-mujoco
 
-const MUJOCO_METHODS: &[(&str, &str)] = &[
-    ("A-SAC", "a-sac"),
-    ("DC/AC", "dcac"),
-    ("DIDA", "dida"),
-    ("BPQL", "bpql"),
-    ("AD-SAC", "ad-sac"),
+/// The AD-RL table's methods: ours, and the paper's column.
+pub(super) const MUJOCO_METHODS: &[Method] = &[
+    Method {
+        name: "A-SAC",
+        algo: Some("a-sac"),
+        paper: "A-SAC",
+    },
+    Method {
+        name: "DC/AC",
+        algo: Some("dcac"),
+        paper: "DC/AC",
+    },
+    Method {
+        name: "DIDA",
+        algo: Some("dida"),
+        paper: "DIDA",
+    },
+    Method {
+        name: "BPQL",
+        algo: Some("bpql"),
+        paper: "BPQL",
+    },
+    Method {
+        name: "AD-SAC",
+        algo: Some("ad-sac"),
+        paper: "AD-SAC (ours)",
+    },
 ];
-const PAPER_COLUMNS: &[&str] = &["A-SAC", "DC/AC", "DIDA", "BPQL", "AD-SAC (ours)"];
 
-fn mujoco_tasks(opts: &GridOptions) -> Vec<(&'static str, &'static str)> {
-    if opts.quick {
-        vec![("hopper", "Hopper-v4")]
-    } else {
-        vec![
-            ("hopper", "Hopper-v4"),
-            ("walker2d", "Walker2d-v4"),
-            ("halfcheetah", "HalfCheetah-v4"),
-        ]
-    }
-}
-
-fn mujoco_delays(opts: &GridOptions) -> Vec<usize> {
-    if opts.quick { vec![5] } else { vec![5, 25, 50] }
-}
-
-/// The id of the delay-free SAC cell of `task` and `seed` (Ret_df, and DIDA's expert).
-fn reference_id(task: &str, seed: u64) -> String {
-    format!("{task}_d0_SAC-delay-free_s{seed}")
-}
+static MUJOCO: WalkerGrid = WalkerGrid {
+    name: "adrl-mujoco",
+    title: "AD-RL table: normalised return on delayed MuJoCo-v4 tasks, Δ = 5, 25, 50",
+    methods: MUJOCO_METHODS,
+    delays: &[5, 25, 50],
+    quick_delays: &[5],
+    stochastic: false,
+    version: "-v4",
+    paper: include_str!("../../data/paper-tables/adrl_mujoco_v4_normalized_delays_5_25_50.json"),
+    paper_note: "Paper figures: the AD-RL table of the slides 'Reinforcement Learning in Time-delay System' (rl/data/paper-tables/adrl_mujoco_v4_normalized_delays_5_25_50.json); the slides do not define the normalisation, seeds or budget (the VDPO slide's copy says 1M steps).",
+    beliefs: None,
+};
 
 pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
-    let steps = opts.quick.then_some(10_000u64);
-    let mut cells = Vec::new();
-    for (task, _) in mujoco_tasks(opts) {
-        for seed in seeds(opts, 5, 1) {
-            let mut c = config("sac", task, seed, steps)?;
-            if opts.quick {
-                c.set_trainer("random_steps", 2_000);
-                c.set_trainer("update_after", 2_000);
-                c.set_trainer("eval_every", 2_000);
-                c.resolve()?;
-            }
-            let cell = Cell::new(
-                c,
-                &[
-                    ("a_task", task.to_string()),
-                    ("b_delay", "d0".into()),
-                    ("c_method", "SAC-delay-free".into()),
-                    ("d_seed", format!("s{seed}")),
-                ],
-            );
-            debug_assert_eq!(cell.id, reference_id(task, seed));
-            cells.push(cell);
-        }
-        for d in mujoco_delays(opts) {
-            for &(name, algo) in MUJOCO_METHODS {
-                for seed in seeds(opts, 5, 1) {
-                    let start = if algo == "bpql" { ",start=noop" } else { "" };
-                    let env = format!("{task}:delay={d}{start}");
-                    let mut c = RunConfig::preset(algo, &env)?;
-                    c.set_seed(seed);
-                    if algo == "dida" {
-                        // DAgger from the delay-free SAC of the same task and seed
-                        let mut expert = toml::Table::new();
-                        expert.insert("kind".into(), "run".into());
-                        expert.insert(
-                            "path".into(),
-                            format!("@cells/{}", reference_id(task, seed)).into(),
-                        );
-                        c.set_agent("expert", expert);
-                        if opts.quick {
-                            c.set_total_steps(2_000);
-                        }
-                    } else if let Some(s) = steps {
-                        c.set_total_steps(s);
-                        c.set_trainer("random_steps", 2_000);
-                        c.set_trainer("update_after", 2_000);
-                        c.set_trainer("eval_every", 2_000);
-                    }
-                    c.resolve()?;
-                    let mut cell = Cell::new(
-                        c,
-                        &[
-                            ("a_task", task.to_string()),
-                            ("b_delay", format!("d{d}")),
-                            ("c_method", name.to_string()),
-                            ("d_seed", format!("s{seed}")),
-                        ],
-                    );
-                    if algo == "dida" {
-                        cell.phase = 1;
-                    }
-                    cells.push(cell);
-                }
-            }
-        }
-    }
-    Ok(cells)
-}
-
-#[derive(serde::Deserialize)]
-struct PaperFile {
-    rows: Vec<PaperRow>,
-}
-#[derive(serde::Deserialize)]
-struct PaperRow {
-    labels: serde_json::Map<String, serde_json::Value>,
-    values: serde_json::Map<String, serde_json::Value>,
-}
-
-fn paper_rows() -> Vec<PaperRow> {
-    let text =
-        include_str!("../../data/paper-tables/adrl_mujoco_v4_normalized_delays_5_25_50.json");
-    serde_json::from_str::<PaperFile>(text)
-        .expect("the bundled AD-RL table parses")
-        .rows
-}
-
-fn paper_cell(rows: &[PaperRow], task: &str, delay: usize, column: &str) -> Option<Published> {
-    let r = rows.iter().find(|r| {
-        r.labels.get("task").and_then(|v| v.as_str()) == Some(task)
-            && r.labels.get("delay").and_then(|v| v.as_u64()) == Some(delay as u64)
-    })?;
-    let v = r.values.get(column)?;
-    Some(Published {
-        mean: v.get("mean")?.as_f64()?,
-        std: v.get("std").and_then(|s| s.as_f64()),
-    })
+    walkers::cells(&MUJOCO, opts)
 }
 
 pub fn mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
-    let paper = paper_rows();
-    let mut rows = Vec::new();
-    let mut curves = Vec::new();
-    let mut refs = Vec::new();
-    for (task, paper_task) in mujoco_tasks(opts) {
-        // Ret_rand: 100 uniform-random episodes; Ret_df per seed: the delay-free SAC run
-        let rand = run_fixed_policy(
-            &envs::EnvSpec::parse(task)?,
-            FixedPolicy::Random,
-            100,
-            None,
-            0,
-        )?;
-        let ret_rand = rand.return_mean;
-        let df = group(outs, &[("a_task", task), ("c_method", "SAC-delay-free")]);
-        let ret_df = |seed: u64| {
-            df.iter()
-                .find(|o| o.seed() == seed)
-                .map(|o| o.summary.final_eval_mean)
-        };
-        refs.push(format!(
-            "{paper_task}: Ret_rand = {ret_rand:.1} (100 random episodes); Ret_df = {} (delay-free SAC, per seed)",
-            df.iter()
-                .map(|o| format!("{:.1}", o.summary.final_eval_mean))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-        for d in mujoco_delays(opts) {
-            let dl = format!("d{d}");
-            let mut cells = Vec::new();
-            let mut series_here = Vec::new();
-            for (k, &(name, _)) in MUJOCO_METHODS.iter().enumerate() {
-                let g = group(
-                    outs,
-                    &[("a_task", task), ("b_delay", &dl), ("c_method", name)],
-                );
-                let pairs: Vec<(u64, f64)> = g
-                    .iter()
-                    .filter_map(|o| {
-                        let df = ret_df(o.seed())?;
-                        Some((
-                            o.seed(),
-                            (o.summary.final_eval_mean - ret_rand) / (df - ret_rand),
-                        ))
-                    })
-                    .collect();
-                cells.push(TableCell {
-                    ours: Stat::of(&pairs),
-                    paper: paper_cell(&paper, paper_task, d, PAPER_COLUMNS[k]),
-                    note: None,
-                });
-                series_here.push(series(name, &g, 1.0));
-            }
-            series_here.push(series("SAC, delay-free", &df, 1.0));
-            rows.push(TableRow {
-                label: format!("{paper_task}, Δ = {d}"),
-                cells,
-            });
-            curves.push(CurveGroup {
-                title: format!("{paper_task}, Δ = {d}"),
-                x_label: "environment steps".into(),
-                y_label: "evaluation return".into(),
-                series: series_here,
-            });
-        }
-    }
-    for task in [
-        "Ant-v4",
-        "Humanoid-v4",
-        "HumanoidStandup-v4",
-        "Pusher-v4",
-        "Reacher-v4",
-        "Swimmer-v4",
-    ] {
-        for d in [5usize, 25, 50] {
-            rows.push(TableRow {
-                label: format!("{task}, Δ = {d}"),
-                cells: PAPER_COLUMNS
-                    .iter()
-                    .map(|c| TableCell {
-                        ours: None,
-                        paper: paper_cell(&paper, task, d, c),
-                        note: Some("not reproduced: no environment".into()),
-                    })
-                    .collect(),
-            });
-        }
-    }
-    let n = seeds(opts, 5, 1).len();
-    let mut protocol = vec![
-        format!(
-            "{}{n} seed(s) per cell, {} environment steps (DIDA: 4 DAgger rounds of 1,000 steps from the delay-free SAC run of the same seed); constant observation delays; evaluation every 10k steps on 10 deterministic episodes of the delayed env (§0.3).",
-            if opts.quick {
-                "QUICK (--quick: hopper, Δ = 5, 10k steps — a smoke run, not the table): "
-            } else {
-                ""
-            },
-            if opts.quick { "10k" } else { "1M" }
-        ),
-        "Normalised return Ret_nor = (Ret_alg − Ret_rand) / (Ret_df − Ret_rand) per seed, Ret_df the final evaluation of delay-free SAC with the same budget and seed, Ret_rand the mean return of 100 uniform-random episodes; cells: mean ± std over seeds (the paper's in brackets / grey).".into(),
-        "Our walkers are the planar simulator's Hopper/Walker2d/HalfCheetah-v4 (MuJoCo's models and contacts; README, Environments), not MuJoCo itself.".into(),
-    ];
-    protocol.extend(refs);
-    Ok(ReproTable {
-        grid: "adrl-mujoco".into(),
-        title: "AD-RL table: normalised return on delayed MuJoCo-v4 tasks, Δ = 5, 25, 50".into(),
-        protocol,
-        row_header: "task".into(),
-        columns: MUJOCO_METHODS.iter().map(|m| m.0.to_string()).collect(),
-        rows,
-        curves,
-        notes: vec![
-            "Paper figures: the AD-RL table of the slides 'Reinforcement Learning in Time-delay System' (rl/data/paper-tables/adrl_mujoco_v4_normalized_delays_5_25_50.json); the slides do not define the normalisation, seeds or budget (the VDPO slide's copy says 1M steps).".into(),
-            "BPQL starts with its no-op warm-up (start=noop); the other methods with random start actions. Firewall on for every method except DIDA, whose expert acts on the true state in round 1 (recorded as its firewall mode).".into(),
-        ],
-    })
+    walkers::table(&MUJOCO, opts, outs)
 }

@@ -12,6 +12,11 @@
 //! - `merge DIR… --out DIR` reads the cells' folders and writes the table: the same code the
 //!   unsharded run calls, so the files are identical.
 //!
+//! A cell may also be a step of a data pipeline (DFBT's: expert runs → datasets → beliefs →
+//! the learners that read them): `Job::Dataset` (`delayrl dataset make`) and `Job::Belief`
+//! (`delayrl belief train`) write one file into their folder, named by the cells that read
+//! it. A cell runs in the phase after every cell it reads, so a pipeline is phases 0, 1, 2, …
+//!
 //! Scale-out uses an existing engine from outside: Ray tasks (`scripts/ray_grid.py`) or a
 //! Slurm job array (`scripts/slurm_grid.sh`), each running `delayrl reproduce NAME --cell ID`
 //! or `--shard`.
@@ -28,21 +33,108 @@ use crate::RlError;
 use crate::learner::Evaluation;
 use crate::run::{OutMode, Progress, RunConfig, Summary, execute_with};
 
+/// What a cell does.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Job {
+    /// A training run: the cell's folder is its run folder. A config string `@cells/ID`
+    /// names cell ID's folder (DIDA's expert run; a belief: `@cells/ID/belief.safetensors`).
+    Train(RunConfig),
+    /// `delayrl dataset make`: writes `dataset.safetensors` into the cell's folder.
+    Dataset(DatasetJob),
+    /// `delayrl belief train`: writes `belief.safetensors` and `forecast.json` (its held-out
+    /// errors) into the cell's folder.
+    Belief(BeliefJob),
+}
+
+/// `delayrl dataset make` as a cell: the run folders and dataset files it reads are cells.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetJob {
+    pub kind: crate::dataset::Kind,
+    pub env: Option<String>,
+    /// The cell whose run acts (medium, expert) or whose replay is exported.
+    pub run: Option<String>,
+    /// The cell whose run's final evaluation is the expert return.
+    pub expert_run: Option<String>,
+    /// The dataset cells concatenated (medium-expert, mixed).
+    pub from: Vec<String>,
+    pub steps: usize,
+    pub seed: u64,
+}
+
+/// `delayrl belief train` as a cell, on dataset cell `dataset`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BeliefJob {
+    pub dataset: String,
+    pub file: crate::belief::BeliefFile,
+}
+
+/// The file a dataset cell writes.
+pub const DATASET_FILE: &str = "dataset.safetensors";
+/// The files a belief cell writes: the model, then its held-out errors.
+pub const BELIEF_FILE: &str = "belief.safetensors";
+pub const FORECAST_FILE: &str = "forecast.json";
+
 /// One run of a grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cell {
     /// Stable and file-system safe, e.g. `a-dqn_acrobot_d25_deterministic_s3`.
     pub id: String,
-    pub config: RunConfig,
+    pub job: Job,
     /// What the table groups by (method, task, delay, setting, seed).
     pub labels: BTreeMap<String, String>,
-    /// Cells of phase 1 run after every cell of phase 0 (DIDA's expert is a phase-0 cell);
-    /// a config string `@cells/ID` names cell ID's folder.
+    /// A cell runs after every cell of a lower phase: one more than the highest phase of
+    /// the cells it reads (`assign_phases`; DIDA's expert is phase 0, DIDA phase 1).
     pub phase: u8,
 }
 
 impl Cell {
+    /// A training cell.
     pub fn new(config: RunConfig, labels: &[(&str, String)]) -> Self {
+        Cell::of(Job::Train(config), labels)
+    }
+    /// The training run's config (None for a dataset or belief cell).
+    pub fn config(&self) -> Option<&RunConfig> {
+        match &self.job {
+            Job::Train(c) => Some(c),
+            _ => None,
+        }
+    }
+    /// The cells this one reads.
+    pub fn inputs(&self) -> Vec<String> {
+        fn walk(v: &toml::Value, ids: &mut Vec<String>) {
+            match v {
+                toml::Value::String(s) => ids.extend(
+                    s.strip_prefix("@cells/")
+                        .map(|rest| rest.split('/').next().unwrap_or(rest).to_string()),
+                ),
+                toml::Value::Table(t) => t.values().for_each(|v| walk(v, ids)),
+                toml::Value::Array(a) => a.iter().for_each(|v| walk(v, ids)),
+                _ => {}
+            }
+        }
+        let mut ids = Vec::new();
+        match &self.job {
+            Job::Train(c) => {
+                for table in [&c.trainer, &c.agent] {
+                    table.values().for_each(|v| walk(v, &mut ids));
+                }
+            }
+            Job::Dataset(d) => {
+                ids.extend(d.run.iter().chain(&d.expert_run).chain(&d.from).cloned());
+            }
+            Job::Belief(b) => ids.push(b.dataset.clone()),
+        }
+        ids
+    }
+    /// The env steps the cell takes (the progress bar's unit; a belief cell takes none).
+    pub fn env_steps(&self) -> u64 {
+        match &self.job {
+            Job::Train(c) => c.total_steps(),
+            Job::Dataset(d) => d.steps as u64,
+            Job::Belief(_) => 0,
+        }
+    }
+    pub fn of(job: Job, labels: &[(&str, String)]) -> Self {
         let labels: BTreeMap<String, String> = labels
             .iter()
             .map(|(k, v)| (k.to_string(), v.clone()))
@@ -66,7 +158,7 @@ impl Cell {
             .join("_");
         Cell {
             id,
-            config,
+            job,
             labels,
             phase: 0,
         }
@@ -144,6 +236,47 @@ impl Shard {
     }
 }
 
+/// Sets every cell's phase to one more than the highest phase of the cells it reads (0 for
+/// a cell that reads none). Panics on a cell reading an unknown cell or a cycle: the grid's
+/// code is wrong, not the user's input.
+pub fn assign_phases(cells: &mut [Cell]) {
+    let index: BTreeMap<String, usize> = cells
+        .iter()
+        .enumerate()
+        .map(|(k, c)| (c.id.clone(), k))
+        .collect();
+    let inputs: Vec<Vec<usize>> = cells
+        .iter()
+        .map(|c| {
+            c.inputs()
+                .iter()
+                .map(|id| {
+                    *index
+                        .get(id)
+                        .unwrap_or_else(|| panic!("cell {} reads unknown cell {id}", c.id))
+                })
+                .collect()
+        })
+        .collect();
+    let mut phase: Vec<Option<u8>> = vec![None; cells.len()];
+    fn visit(k: usize, inputs: &[Vec<usize>], phase: &mut [Option<u8>], depth: usize) -> u8 {
+        assert!(depth <= inputs.len(), "a cycle of cell inputs");
+        if let Some(p) = phase[k] {
+            return p;
+        }
+        let p = inputs[k]
+            .iter()
+            .map(|&i| visit(i, inputs, phase, depth + 1) + 1)
+            .max()
+            .unwrap_or(0);
+        phase[k] = Some(p);
+        p
+    }
+    for (k, c) in cells.iter_mut().enumerate() {
+        c.phase = visit(k, &inputs, &mut phase, 0);
+    }
+}
+
 /// `config` with every string `@cells/ID` replaced by that cell's folder under `out`.
 fn resolve_cell_paths(config: &RunConfig, out: &Path) -> RunConfig {
     fn walk(v: &mut toml::Value, out: &Path) {
@@ -165,26 +298,13 @@ fn resolve_cell_paths(config: &RunConfig, out: &Path) -> RunConfig {
     c
 }
 
-/// The first cell `c` reads (a config string `@cells/ID`) that is not finished in `out`.
+/// The first cell `c` reads that is not finished in `out`.
 fn unfinished_input(c: &Cell, cells: &[Cell], out: &Path) -> Option<String> {
-    fn walk(v: &toml::Value, ids: &mut Vec<String>) {
-        match v {
-            toml::Value::String(s) => ids.extend(s.strip_prefix("@cells/").map(String::from)),
-            toml::Value::Table(t) => t.values().for_each(|v| walk(v, ids)),
-            toml::Value::Array(a) => a.iter().for_each(|v| walk(v, ids)),
-            _ => {}
-        }
-    }
-    let mut ids = Vec::new();
-    for table in [&c.config.trainer, &c.config.agent] {
-        table.values().for_each(|v| walk(v, &mut ids));
-    }
-    ids.into_iter().find(|id| {
-        let total = cells
+    c.inputs().into_iter().find(|id| {
+        cells
             .iter()
             .find(|d| d.id == *id)
-            .map_or(u64::MAX, |d| d.config.total_steps());
-        !finished(&cell_dir(out, id), total)
+            .is_none_or(|d| !finished(d, &cell_dir(out, id)))
     })
 }
 
@@ -192,12 +312,70 @@ fn cell_dir(out: &Path, id: &str) -> PathBuf {
     out.join("cells").join(id)
 }
 
-/// Is the cell's run finished (a summary at its full budget)?
-fn finished(dir: &Path, total: u64) -> bool {
-    let Ok(text) = fs::read_to_string(dir.join("summary.json")) else {
-        return false;
-    };
-    serde_json::from_str::<Summary>(&text).is_ok_and(|s| s.steps >= total)
+/// Is the cell finished in `dir`: a run's summary at its full budget, a dataset's or a
+/// belief's file (written atomically, last)?
+fn finished(c: &Cell, dir: &Path) -> bool {
+    match &c.job {
+        Job::Train(config) => {
+            let Ok(text) = fs::read_to_string(dir.join("summary.json")) else {
+                return false;
+            };
+            serde_json::from_str::<Summary>(&text).is_ok_and(|s| s.steps >= config.total_steps())
+        }
+        Job::Dataset(_) => dir.join(DATASET_FILE).is_file(),
+        Job::Belief(_) => dir.join(FORECAST_FILE).is_file(),
+    }
+}
+
+/// Runs a dataset or belief cell into `dir` (emptied first: a killed attempt left at most
+/// temporaries), its inputs read from `out`'s cells. The files record their inputs as
+/// `@cells/ID`, not as paths, so a grid's bytes do not depend on where it ran.
+fn run_pipeline_job(job: &Job, out: &Path, dir: &Path) -> Result<(), RlError> {
+    if dir.exists() {
+        fs::remove_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
+    }
+    fs::create_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
+    match job {
+        Job::Train(_) => unreachable!("training cells run through execute_with"),
+        Job::Dataset(d) => {
+            let args = crate::dataset::MakeArgs {
+                kind: d.kind,
+                env: d.env.clone(),
+                run: d.run.as_ref().map(|id| cell_dir(out, id)),
+                expert_run: d.expert_run.as_ref().map(|id| cell_dir(out, id)),
+                from: d
+                    .from
+                    .iter()
+                    .map(|id| cell_dir(out, id).join(DATASET_FILE))
+                    .collect(),
+                steps: d.steps,
+                seed: d.seed,
+            };
+            let mut data = crate::dataset::make(&args)?;
+            // the source names the run by its cell, not by this machine's path
+            if let Some(id) = &d.run {
+                let path = cell_dir(out, id).display().to_string();
+                data.info.source = data.info.source.replace(&path, &format!("@cells/{id}"));
+            }
+            data.save(&dir.join(DATASET_FILE))
+        }
+        Job::Belief(b) => {
+            let path = cell_dir(out, &b.dataset).join(DATASET_FILE);
+            let data = crate::dataset::Dataset::load(&path)?;
+            let (_, errors) = crate::belief::train_file(
+                &data,
+                Path::new(&format!("@cells/{}/{DATASET_FILE}", b.dataset)),
+                b.file.clone(),
+                &dir.join(BELIEF_FILE),
+                &mut |_| {},
+            )?;
+            // forecast.json, written last, marks the cell finished (a kill between the two
+            // files reruns the cell)
+            let report = serde_json::to_string_pretty(&errors).expect("serialises");
+            nn::write_atomic(&dir.join(FORECAST_FILE), report.as_bytes())?;
+            Ok(())
+        }
+    }
 }
 
 /// Checks `out` against this grid: a folder of another reproduction, or of its quick version
@@ -249,20 +427,32 @@ pub fn check_out(out: &Path, file: &GridFile, force: bool) -> Result<(), RlError
     Ok(())
 }
 
-/// Runs `cells` (those of `shard`) into `out/cells/`, `jobs` at a time, skipping finished
+/// Which cells of a grid a run takes: those of a shard, one cell, those of a phase.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Selection<'a> {
+    pub shard: Option<Shard>,
+    pub cell: Option<&'a str>,
+    pub phase: Option<u8>,
+}
+
+/// Runs `cells` (those `select` takes) into `out/cells/`, `jobs` at a time, skipping finished
 /// ones and resuming unfinished ones. Returns the wall seconds the cells ran here.
 pub fn run_cells(
     cells: &[Cell],
     out: &Path,
-    shard: Option<Shard>,
-    only: Option<&str>,
+    select: Selection,
     jobs: usize,
     progress: Progress,
 ) -> Result<f64, RlError> {
+    let only = select.cell;
     let todo: Vec<&Cell> = cells
         .iter()
         .enumerate()
-        .filter(|(k, c)| shard.is_none_or(|s| s.contains(*k)) && only.is_none_or(|id| c.id == id))
+        .filter(|(k, c)| {
+            select.shard.is_none_or(|s| s.contains(*k))
+                && only.is_none_or(|id| c.id == id)
+                && select.phase.is_none_or(|p| c.phase == p)
+        })
         .map(|(_, c)| c)
         .collect();
     if let Some(id) = only
@@ -274,11 +464,13 @@ pub fn run_cells(
     }
     // everything that can be wrong with a cell's config, before the first run
     for c in &todo {
-        c.config.validate()?;
+        if let Some(config) = c.config() {
+            config.validate()?;
+        }
     }
     fs::create_dir_all(out.join("cells")).map_err(|e| RlError::io(out, e))?;
     // one bar over every env step of the cells to run here (finished cells count at once)
-    let total: u64 = todo.iter().map(|c| c.config.total_steps()).sum();
+    let total: u64 = todo.iter().map(|c| c.env_steps()).sum();
     let bar = match progress {
         Progress::Bar => indicatif::ProgressBar::new(total),
         Progress::Quiet => indicatif::ProgressBar::hidden(),
@@ -306,9 +498,8 @@ pub fn run_cells(
                     return;
                 }
                 let dir = cell_dir(out, &c.id);
-                let total = c.config.total_steps();
-                let result = if finished(&dir, total) {
-                    bar.inc(total);
+                let result = if finished(c, &dir) {
+                    bar.inc(c.env_steps());
                     Ok(None)
                 } else if let Some(id) = unfinished_input(c, cells, out) {
                     // a shard or a --cell run without the phase-0 cell it reads: refuse
@@ -317,20 +508,25 @@ pub fn run_cells(
                         "it reads cell {id}, which is not finished in {} (run the phase-0 cells first; see --list-cells)",
                         out.display()
                     )))
-                } else {
+                } else if let Job::Train(config) = &c.job {
                     let mode = if crate::checkpoint::resolve(&dir.join("checkpoint")).is_some() {
                         OutMode::Resume
                     } else {
                         OutMode::Force
                     };
                     execute_with(
-                        &resolve_cell_paths(&c.config, out),
+                        &resolve_cell_paths(config, out),
                         &dir,
                         mode,
                         Progress::Quiet,
                         Some(&bar),
                     )
                     .map(Some)
+                } else {
+                    run_pipeline_job(&c.job, out, &dir).map(|()| {
+                        bar.inc(c.env_steps());
+                        None
+                    })
                 };
                 let done = done_cells.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 bar.set_message(format!("{} cells, {done} done", todo.len()));
@@ -360,16 +556,16 @@ pub fn run_cells(
     Ok(wall.into_inner().unwrap())
 }
 
-/// Reads the finished cells of `cells` from the first of `dirs` that holds each; a cell
+/// Reads the finished training cells of `cells` from the first of `dirs` that holds each
+/// (dataset and belief cells are the pipeline's, read by the cells after them); a cell
 /// missing everywhere is an error naming it.
 pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlError> {
     let mut out = Vec::with_capacity(cells.len());
-    for c in cells {
-        let total = c.config.total_steps();
+    for c in cells.iter().filter(|c| c.config().is_some()) {
         let dir = dirs
             .iter()
             .map(|d| cell_dir(d, &c.id))
-            .find(|d| finished(d, total))
+            .find(|d| finished(c, d))
             .ok_or_else(|| {
                 RlError::config(format!(
                     "cell {} is not finished in {} (run its shard, or `reproduce … --cell {}`)",
@@ -410,13 +606,24 @@ pub fn list_lines(cells: &[Cell]) -> Vec<String> {
         .iter()
         .enumerate()
         .map(|(k, c)| {
+            let (job, algo, env, seed) = match &c.job {
+                Job::Train(config) => (
+                    "train",
+                    Some(config.algo.clone()),
+                    Some(config.env.clone()),
+                    Some(config.seed()),
+                ),
+                Job::Dataset(d) => ("dataset", None, d.env.clone(), Some(d.seed)),
+                Job::Belief(b) => ("belief", None, None, Some(b.file.train.seed)),
+            };
             serde_json::json!({
                 "index": k,
                 "id": c.id,
-                "algo": c.config.algo,
-                "env": c.config.env,
-                "seed": c.config.seed(),
-                "steps": c.config.total_steps(),
+                "job": job,
+                "algo": algo,
+                "env": env,
+                "seed": seed,
+                "steps": c.env_steps(),
                 "phase": c.phase,
                 "labels": c.labels,
             })

@@ -13,6 +13,8 @@ pub mod grid;
 pub mod ib_thesis;
 pub mod report;
 pub mod table;
+pub mod vdpo_dfbt;
+pub mod walkers;
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +58,30 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         cells: adrl::mujoco_cells,
         table: adrl::mujoco_table,
     },
+    Reproduction {
+        name: "vdpo-mujoco",
+        summary: "the VDPO table: the AD-RL methods and VDPO × hopper, walker2d, halfcheetah × Δ 5/25/50, normalised",
+        cells: vdpo_dfbt::vdpo_mujoco_cells,
+        table: vdpo_dfbt::vdpo_mujoco_table,
+    },
+    Reproduction {
+        name: "vdpo-steps",
+        summary: "VDPO's sample efficiency: environment steps until each method's return reaches delay-free SAC's, Δ = 5",
+        cells: vdpo_dfbt::vdpo_steps_cells,
+        table: vdpo_dfbt::vdpo_steps_table,
+    },
+    Reproduction {
+        name: "dfbt-deterministic",
+        summary: "the DFBT-SAC table: A-SAC, BPQL, AD-SAC, D-SAC, DFBT-SAC × walkers × constant Δ 8/32/128, with its datasets and beliefs as cells",
+        cells: vdpo_dfbt::dfbt_deterministic_cells,
+        table: vdpo_dfbt::dfbt_deterministic_table,
+    },
+    Reproduction {
+        name: "dfbt-stochastic",
+        summary: "the DFBT-SAC table under stochastic delays Δ ~ U(1, k), k = 8/32/128",
+        cells: vdpo_dfbt::dfbt_stochastic_cells,
+        table: vdpo_dfbt::dfbt_stochastic_table,
+    },
 ];
 
 pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
@@ -83,6 +109,8 @@ pub struct GridRun {
     pub jobs: usize,
     pub shard: Option<Shard>,
     pub cell: Option<String>,
+    /// Only the cells of this phase.
+    pub phase: Option<u8>,
     pub force: bool,
     pub progress: Progress,
 }
@@ -133,17 +161,21 @@ pub fn run(r: &Reproduction, req: &GridRun) -> Result<GridResult, RlError> {
         .filter(|(k, c)| {
             req.shard.is_none_or(|s| s.contains(*k))
                 && req.cell.as_deref().is_none_or(|id| c.id == id)
+                && req.phase.is_none_or(|p| c.phase == p)
         })
         .count();
     let wall = grid::run_cells(
         &cells,
         &req.out,
-        req.shard,
-        req.cell.as_deref(),
+        grid::Selection {
+            shard: req.shard,
+            cell: req.cell.as_deref(),
+            phase: req.phase,
+        },
         req.jobs,
         req.progress,
     )?;
-    let complete = req.shard.is_none() && req.cell.is_none();
+    let complete = req.shard.is_none() && req.cell.is_none() && req.phase.is_none();
     let table = if complete {
         Some(write_table(
             r,

@@ -45,7 +45,8 @@ pub struct Published {
 pub struct TableCell {
     pub ours: Option<Stat>,
     pub paper: Option<Published>,
-    /// Shown instead of a number when `ours` is absent ("not reproduced: no environment").
+    /// Shown instead of a number when `ours` is absent ("not reproduced: no environment"),
+    /// beside it in brackets otherwise ("2 of 5 seeds").
     pub note: Option<String>,
 }
 
@@ -109,8 +110,18 @@ impl TableCell {
     pub fn text(&self) -> String {
         let ours = match (&self.ours, &self.note) {
             // one seed has no spread to show
-            (Some(s), _) if s.values.len() == 1 => fmt_num(s.mean),
-            (Some(s), _) => format!("{} ± {}", fmt_num(s.mean), fmt_num(s.std)),
+            (Some(s), n) => {
+                let stat = if s.values.len() == 1 {
+                    fmt_num(s.mean)
+                } else {
+                    format!("{} ± {}", fmt_num(s.mean), fmt_num(s.std))
+                };
+                // a remark on our number ("2 of 5 seeds")
+                match n {
+                    Some(n) => format!("{stat} [{n}]"),
+                    None => stat,
+                }
+            }
             (None, Some(n)) => n.clone(),
             (None, None) => "—".into(),
         };
