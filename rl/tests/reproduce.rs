@@ -551,3 +551,46 @@ fn a_cell_that_reads_an_unfinished_cell_is_refused() {
         "the DIDA cell started"
     );
 }
+
+#[test]
+fn belief_models_measures_every_belief_and_says_which_are_missing() {
+    let out = scratch(PREFIX, "belief_models").join("out");
+    let o = ok(&["reproduce", "belief-models", "--quick", "--out", s(&out)]);
+    let md = fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(o.stdout.contains(md.trim_end()), "prints its table.md");
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    // 3 measured models × Δ 4, 8, 16
+    assert_eq!(rows.len(), 9, "{json}");
+    for r in rows {
+        assert!(r["parameters"].as_u64().unwrap() > 1_000, "{r}");
+        let (mean, min) = (
+            r["inference_ms_mean"].as_f64().unwrap(),
+            r["inference_ms_min"].as_f64().unwrap(),
+        );
+        assert!(min > 0.0 && min <= mean && mean < 1e3, "{r}");
+    }
+    // the recursive model unrolls Δ steps: its forecast costs more at Δ = 16 than at 4
+    let recursive: Vec<f64> = rows
+        .iter()
+        .filter(|r| r["model"].as_str().unwrap().starts_with("Recursive"))
+        .map(|r| r["inference_ms_min"].as_f64().unwrap())
+        .collect();
+    assert!(recursive[2] > recursive[0], "{recursive:?}");
+    assert!(
+        md.contains("| Diffusion | 16 | not implemented (3.96)"),
+        "{md}"
+    );
+    refused(
+        &[
+            "reproduce",
+            "belief-models",
+            "--seeds",
+            "3",
+            "--out",
+            s(&out),
+        ],
+        "belief-models measures inference times in one process",
+    );
+}

@@ -40,7 +40,8 @@ enum Command {
     /// Rerun a published table (a grid of training runs) and print it beside the paper's;
     /// writes table.md, table.json, report.html and every cell's run folder into --out.
     Reproduce {
-        /// adrl-toy | adrl-acrobot | adrl-mujoco | ib-thesis
+        /// delayed-pendulum | adrl-toy | adrl-acrobot | adrl-mujoco | vdpo-mujoco | vdpo-steps |
+        /// dfbt-deterministic | dfbt-stochastic | belief-models | ib-thesis
         experiment: String,
         /// The minutes-long version (smaller budgets and grids; the table's header says so).
         #[arg(long)]
@@ -546,6 +547,31 @@ fn main() -> ExitCode {
                     OutMode::Fresh
                 };
                 return match rl::reproduce::ib_thesis(&out, episodes, mode, progress) {
+                    Ok(table) => {
+                        println!("{table}");
+                        println!("written to {}", out.join("table.md").display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e @ (RlError::Config(_) | RlError::Env(_))) => fail(e),
+                    Err(e) => {
+                        eprintln!("delayrl: {e}");
+                        ExitCode::from(1)
+                    }
+                };
+            }
+            if experiment == "belief-models" {
+                if episodes.is_some() || seeds.is_some() || shard.is_some() || cell.is_some() {
+                    return fail(
+                        "belief-models measures inference times in one process: it takes --quick, --out and --force only",
+                    );
+                }
+                let out = out.unwrap_or_else(default_out);
+                let mode = if force {
+                    OutMode::Force
+                } else {
+                    OutMode::Fresh
+                };
+                return match rl::reproduce::belief_models(&out, quick, mode) {
                     Ok(table) => {
                         println!("{table}");
                         println!("written to {}", out.join("table.md").display());

@@ -8,6 +8,7 @@
 //! builds the table from shards' folders.
 
 pub mod adrl;
+pub mod belief_models;
 pub mod demo;
 pub mod grid;
 pub mod ib_thesis;
@@ -20,6 +21,7 @@ use std::path::{Path, PathBuf};
 
 use crate::RlError;
 use crate::run::Progress;
+pub use belief_models::belief_models;
 pub use grid::{Cell, CellOutcome, GridFile, GridOptions, Shard};
 pub use ib_thesis::ib_thesis;
 pub use table::ReproTable;
@@ -32,7 +34,8 @@ pub struct Reproduction {
     pub table: fn(&GridOptions, &[CellOutcome]) -> Result<ReproTable, RlError>,
 }
 
-/// Every grid reproduction (`ib-thesis` runs its own sequential protocol: ib_thesis.rs).
+/// Every grid reproduction (`ib-thesis` runs its own sequential protocol: ib_thesis.rs;
+/// `belief-models` measures wall-clock times: belief_models.rs).
 pub static REPRODUCTIONS: &[Reproduction] = &[
     Reproduction {
         name: "delayed-pendulum",
@@ -92,7 +95,7 @@ pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
             let names: Vec<&str> = REPRODUCTIONS
                 .iter()
                 .map(|r| r.name)
-                .chain(["ib-thesis"])
+                .chain(["ib-thesis", "belief-models"])
                 .collect();
             RlError::config(format!(
                 "unknown reproduction `{name}` (known: {})",

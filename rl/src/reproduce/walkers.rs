@@ -354,6 +354,15 @@ fn method_cell(
                 c.set_total_steps(2_000);
             }
         }
+        "vdpo" => {
+            // the paper's model (3 blocks, width 256) costs ~1.4 s per update at Δ = 25 on a
+            // CPU core (docs/beliefs.md): 16 days per 1M-step run; the grid states a smaller one
+            let mut model = toml::Table::new();
+            for (k, v) in VDPO_GRID_MODEL {
+                model.insert(k.into(), v.into());
+            }
+            c.set_agent("delayed", model);
+        }
         "dfbt-sac" | "d-sac" => {
             let kind = if algo == "dfbt-sac" {
                 BeliefKind::Transformer
@@ -381,6 +390,10 @@ fn method_cell(
         ],
     ))
 }
+
+/// VDPO's transformer in the grids (`[agent.delayed]`): 2 blocks of width 64, the paper's
+/// 1 head and policy head.
+const VDPO_GRID_MODEL: [(&str, i64); 3] = [("d_model", 64), ("layers", 2), ("d_ff", 128)];
 
 #[derive(serde::Deserialize)]
 struct PaperFile {
@@ -561,6 +574,20 @@ fn budget_line(g: &WalkerGrid, opts: &GridOptions) -> String {
     )
 }
 
+/// The protocol line of a grid with VDPO: its smaller model.
+fn vdpo_line(g: &WalkerGrid) -> Option<String> {
+    g.methods.iter().any(|m| m.algo == Some("vdpo")).then(|| {
+        format!(
+            "VDPO's transformer: {} (the paper's 1 head, policy head 256 × 256, KL every 1,000 updates × 1,000 iterations) — smaller than the paper's 3 blocks of width 256, which cost ~1.4 s per update on a CPU core at Δ = 25 (16 days per run).",
+            VDPO_GRID_MODEL
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
+}
+
 const WALKERS_NOTE: &str = "Our walkers are the planar simulator's Hopper/Walker2d/HalfCheetah (MuJoCo's models and contacts; README, Environments), not MuJoCo itself.";
 
 /// The normalised table of `g` beside the paper's.
@@ -634,6 +661,7 @@ pub(super) fn table(
     if g.beliefs.is_some() {
         protocol.push(belief_summary(opts.quick));
     }
+    protocol.extend(vdpo_line(g));
     protocol.extend(refs);
     let mut notes = vec![g.paper_note.to_string()];
     notes.push(format!(
@@ -760,6 +788,7 @@ pub(super) fn steps_table(
         ),
         WALKERS_NOTE.into(),
     ];
+    protocol.extend(vdpo_line(g));
     protocol.extend(refs);
     Ok(ReproTable {
         grid: g.name.into(),
