@@ -536,10 +536,25 @@ fn unavailable_rows(
             label: label(r),
             cells: columns
                 .iter()
-                .map(|c| TableCell {
-                    ours: None,
-                    paper: paper_value(Some(r), c),
-                    note: Some("not reproduced: no environment".into()),
+                .map(|c| {
+                    // VDPO's steps table prints "×" (never within the budget) as its number
+                    let never = r
+                        .raw
+                        .get(*c)
+                        .and_then(|v| v.as_str())
+                        .is_some_and(|s| s.trim() == "×");
+                    TableCell {
+                        ours: None,
+                        paper: paper_value(Some(r), c),
+                        note: Some(
+                            if never {
+                                "not reproduced: no environment (paper ×)"
+                            } else {
+                                "not reproduced: no environment"
+                            }
+                            .into(),
+                        ),
+                    }
                 })
                 .collect(),
         })
