@@ -379,3 +379,112 @@ fn vdpo_runs_from_the_command_line_and_refuses_what_it_cannot_read() {
         );
     }
 }
+
+/// The belief methods at the longest delay of the DFBT tables (Δ = 128) and under i.i.d.
+/// staleness U(1, 128): a tiny belief trained on random Pendulum data, then DFBT-SAC on it and
+/// VDPO, each a short run with a few hundred updates (a smoke run: every forecast and every
+/// update at that length, through the command line; the returns only have to be finite).
+#[test]
+fn belief_methods_run_at_delay_128_and_under_iid_staleness() {
+    let dir = scratch("delay128");
+    let p = |name: &str| dir.join(name).display().to_string();
+    delayrl(
+        &dir,
+        &[
+            "dataset",
+            "make",
+            "--kind",
+            "random",
+            "--env",
+            "pendulum",
+            "--steps",
+            "3000",
+            "--out",
+            &p("random.safetensors"),
+        ],
+    );
+    fs::write(
+        dir.join("tiny.toml"),
+        "[belief]\nae_hidden = 16\nlatent = 16\nd_model = 16\nlayers = 1\nheads = 1\nd_ff = 32\n\
+         [train]\nbatch_size = 8\neval_every = 10\neval_windows = 20\nholdout_every = 3\n",
+    )
+    .unwrap();
+    let out = delayrl(
+        &dir,
+        &[
+            "belief",
+            "train",
+            "--dataset",
+            &p("random.safetensors"),
+            "--kind",
+            "transformer",
+            "--delay",
+            "128",
+            "--steps",
+            "20",
+            "--config",
+            &p("tiny.toml"),
+            "--out",
+            &p("b128.safetensors"),
+        ],
+    );
+    assert!(out.contains("Δ 128"), "{out}");
+    // 700 steps: the rows of the first 300-odd decisions arrive after the 128-step delay,
+    // and a few hundred updates follow
+    let trainer = "[trainer]\ntotal_steps = 700\nrandom_steps = 300\nupdate_after = 300\n\
+                   eval_every = 700\neval_episodes = 1\n";
+    fs::write(
+        dir.join("dfbt.toml"),
+        format!(
+            "{trainer}n_step = 8\n[agent]\nbelief = \"{}\"\n",
+            p("b128.safetensors")
+        ),
+    )
+    .unwrap();
+    fs::write(
+        dir.join("vdpo.toml"),
+        format!(
+            "{trainer}[agent]\nbatch_size = 32\n\
+             [agent.delayed]\nd_model = 16\nlayers = 1\nd_ff = 32\npolicy_hidden = [32]\n\
+             kl_every = 100\nkl_iterations = 5\n"
+        ),
+    )
+    .unwrap();
+    for (k, env) in [
+        "pendulum:delay=128,start=masked",
+        "pendulum:delay=128,start=masked,stochastic=iid",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        for algo in ["dfbt-sac", "vdpo"] {
+            let run = p(&format!("{algo}{k}"));
+            let cfg = p(&format!("{}.toml", algo.trim_end_matches("-sac")));
+            delayrl(
+                &dir,
+                &[
+                    "train", "--algo", algo, "--env", env, "--config", &cfg, "--quiet", "--out",
+                    &run,
+                ],
+            );
+            let ret = final_eval(Path::new(&run));
+            assert!(ret.is_finite() && ret < 0.0, "{algo} on {env}: {ret}");
+            // it updated: the evaluation record carries the losses of the last updates
+            let metrics = fs::read_to_string(Path::new(&run).join("metrics.jsonl")).unwrap();
+            let eval: serde_json::Value = metrics
+                .lines()
+                .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+                .find(|v| v["kind"] == "eval")
+                .unwrap();
+            let loss = if algo == "vdpo" {
+                "belief_loss"
+            } else {
+                "critic_loss"
+            };
+            assert!(
+                eval["updates"][loss].as_f64().is_some_and(f64::is_finite),
+                "{algo} on {env}: no updates: {eval}"
+            );
+        }
+    }
+}
