@@ -183,3 +183,33 @@ fn check_env_replays_the_walker_fixtures() {
     );
     let _ = std::fs::remove_file(bad);
 }
+
+/// `delayrl train … | head -1`: a reader that has closed the pipe when delayrl prints its
+/// summary ends delayrl quietly (the default SIGPIPE action, as Unix tools), never with a
+/// panic and a backtrace; the run folder is complete by then.
+#[test]
+fn a_closed_stdout_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::{Command, Stdio};
+    let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_closed_pipe");
+    let _ = std::fs::remove_dir_all(&out);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+        .args([
+            "train", "--algo", "sac", "--env", "pendulum", "--steps", "300",
+        ])
+        .args(["--quiet", "--out", out.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // the reader goes away long before the summary is printed, at the end of the run
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.is_empty(), "stderr: {err}");
+    assert_eq!(o.status.signal(), Some(13), "{:?}", o.status);
+    assert!(
+        out.join("summary.json").is_file(),
+        "the run folder is incomplete"
+    );
+}

@@ -507,6 +507,13 @@ fn default_job() -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so a print to a closed pipe (`delayrl list | head`) would panic
+    // with a backtrace; the default action ends the process quietly, as Unix tools do.
+    // SAFETY: called first, before any thread exists; SIG_DFL is a valid handler.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let Some(command) = cli.command else {
         return default_job();
