@@ -376,3 +376,32 @@ fn f32_tanh_kernel_is_accurate_over_its_range() {
     assert_eq!((-100.0f32).tanh_kernel(), -1.0);
     assert!(f32::NAN.tanh_kernel().is_nan());
 }
+
+#[test]
+fn record_gemms_lists_the_products_of_a_forward_and_backward_pass_in_order() {
+    use autograd::kernels::matmul::{GemmShape, record_gemms};
+    // y = sum(x · W), x [4, 3] a constant, W [3, 2] a parameter: forward x·W [4,3]×[3,2];
+    // backward dW = xᵀ·dY [3,4]×[4,2] only (x needs no gradient)
+    let w = autograd::Param::new(t(&[3, 2], |i| i as f64 * 0.1));
+    let x = t(&[4, 3], |i| (i as f64).sin());
+    let (_, shapes) = record_gemms(|| {
+        let mut g = Graph::new();
+        let (xv, wv) = (g.constant(x.clone()), g.param(&w));
+        let y = g.matmul(xv, wv);
+        let loss = g.sum(y);
+        g.backward(loss)
+    });
+    let gemm = |m, k, n, ta, tb| GemmShape { m, k, n, ta, tb };
+    assert_eq!(
+        shapes,
+        [gemm(4, 3, 2, false, false), gemm(3, 4, 2, true, false)]
+    );
+    // nothing is recorded outside, and a nested recording does not steal the outer one's
+    let (_, outer) = record_gemms(|| {
+        let _ = x.matmul(&w.value);
+        let (_, inner) = record_gemms(|| x.matmul(&w.value));
+        assert_eq!(inner.len(), 1);
+        let _ = x.matmul(&w.value);
+    });
+    assert_eq!(outer.len(), 2);
+}

@@ -1,6 +1,9 @@
 //! The belief transformer's training step (forward + backward + AdamW) and its per-step
 //! inference (one view → Δ forecasts) at the shapes of benches/python/bench_belief_transformer.py:
-//! `belief_step vdpo|dfbt32|dfbt128|ci [repeats]`. Prints one JSON line (µs per call).
+//! `belief_step vdpo|dfbt32|dfbt128|ci [repeats]`. Prints one JSON line (µs per call), with
+//! the step's matmul floor: every GEMM of the step run back to back through faer, timed
+//! interleaved with the steps (step, floor, step, floor, …).
+use autograd::kernels::matmul::{GemmShape, MatOperand, gemm, record_gemms};
 use autograd::{Graph, Tensor};
 use nn::{AdamConfig, Module, Optimizer};
 use rand::{RngExt, SeedableRng};
@@ -56,12 +59,44 @@ fn main() {
     for _ in 0..2 {
         step();
     }
-    let mut train = Vec::new();
+    // the step's matmul floor: every product its tape ran through faer (recorded), plus the
+    // attention's per-(sequence, head) products, which our fused kernel computes in direct
+    // loops (forward Q·Kᵀ and P·V; backward dV = Pᵀ·dC, dP = dC·Vᵀ, dQ = dS·K, dK = dSᵀ·Q),
+    // run back to back through faer alone at the same shapes
+    let ((), gemms) = record_gemms(&mut step);
+    let (t, dh) = (delay, d / heads);
+    let mut attention = Vec::new();
+    for _ in 0..layers * batch * heads {
+        for (m, k, n, ta, tb) in [
+            (t, dh, t, false, true),
+            (t, t, dh, false, false),
+            (t, t, dh, true, false),
+            (t, dh, t, false, true),
+            (t, t, dh, false, false),
+            (t, t, dh, true, false),
+        ] {
+            attention.push(GemmShape { m, k, n, ta, tb });
+        }
+    }
+    let (dense_pass, attention_pass) = (GemmPass::new(&gemms), GemmPass::new(&attention));
+    let (mut train, mut dense, mut attn) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeats {
         let t = std::time::Instant::now();
         step();
         train.push(t.elapsed().as_secs_f64() * 1e6);
+        let t = std::time::Instant::now();
+        dense_pass.run();
+        dense.push(t.elapsed().as_secs_f64() * 1e6);
+        let t = std::time::Instant::now();
+        attention_pass.run();
+        attn.push(t.elapsed().as_secs_f64() * 1e6);
     }
+    // per round: the step over its dense GEMMs alone, and over dense + attention products
+    let over_dense: Vec<f64> = train.iter().zip(&dense).map(|(a, b)| a / b).collect();
+    let over_all: Vec<f64> = (0..repeats)
+        .map(|i| train[i] / (dense[i] + attn[i]))
+        .collect();
+    let gflop = |g: &[GemmShape]| g.iter().map(|g| g.flops()).sum::<u64>() as f64 / 1e9;
     let one_s = Tensor::from_fn([1, sd], |_| 0.1f32);
     let one_a = Tensor::from_fn([1, delay, ad], |i| (i as f32 * 0.01).sin());
     let mut infer = Vec::new();
@@ -85,6 +120,53 @@ fn main() {
             "bench": "belief_transformer", "engine": "delayrl", "shape": shape,
             "threads": rayon::current_num_threads(), "params": model.num_params(),
             "train_step_us": stats(train), "infer_one_us": stats(infer),
+            "dense_gemms": gemms.len(), "dense_gflop": gflop(&gemms),
+            "dense_floor_us": stats(dense.clone()),
+            "attention_products": attention.len(), "attention_gflop": gflop(&attention),
+            "attention_faer_us": stats(attn),
+            "train_over_dense_floor": stats(over_dense),
+            "train_over_dense_plus_attention": stats(over_all),
         })
     );
+}
+
+/// Products run back to back through faer, one operand set per distinct shape.
+struct GemmPass {
+    order: Vec<usize>,
+    bufs: Vec<(GemmShape, Vec<f32>, Vec<f32>, std::cell::RefCell<Vec<f32>>)>,
+}
+
+impl GemmPass {
+    fn new(gemms: &[GemmShape]) -> Self {
+        let mut distinct: Vec<GemmShape> = gemms.to_vec();
+        distinct.sort();
+        distinct.dedup();
+        let bufs = distinct
+            .iter()
+            .map(|g| {
+                let a = (0..g.m * g.k).map(|i| (i % 7) as f32 * 0.1).collect();
+                let b = (0..g.k * g.n).map(|i| (i % 5) as f32 * 0.1).collect();
+                (*g, a, b, std::cell::RefCell::new(vec![0f32; g.m * g.n]))
+            })
+            .collect();
+        let order = gemms
+            .iter()
+            .map(|g| distinct.binary_search(g).unwrap())
+            .collect();
+        GemmPass { order, bufs }
+    }
+    fn run(&self) {
+        for &i in &self.order {
+            let (g, a, b, c) = &self.bufs[i];
+            let (ar, ac) = if g.ta { (g.k, g.m) } else { (g.m, g.k) };
+            let (br, bc) = if g.tb { (g.n, g.k) } else { (g.k, g.n) };
+            gemm(
+                &mut c.borrow_mut(),
+                false,
+                MatOperand::new(a, ar, ac, g.ta),
+                MatOperand::new(b, br, bc, g.tb),
+                1.0,
+            );
+        }
+    }
 }

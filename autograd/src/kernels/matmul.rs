@@ -19,6 +19,39 @@ pub fn set_matmul_parallel_threshold(flops: u64) {
     PARALLEL_THRESHOLD_FLOPS.store(flops, Ordering::Relaxed);
 }
 
+/// One product `gemm` ran: `C[m, n] = op(A)·op(B)` with A stored `[m, k]` (`[k, m]` when
+/// `ta`) and B `[k, n]` (`[n, k]` when `tb`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct GemmShape {
+    pub m: usize,
+    pub k: usize,
+    pub n: usize,
+    pub ta: bool,
+    pub tb: bool,
+}
+
+impl GemmShape {
+    pub fn flops(&self) -> u64 {
+        2 * (self.m * self.k * self.n) as u64
+    }
+}
+
+thread_local! {
+    /// The products `gemm` runs on this thread while `record_gemms` is active.
+    static RECORDED: std::cell::RefCell<Option<Vec<GemmShape>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` and returns, with its result, every product `gemm` ran on this thread meanwhile,
+/// in order: the GEMMs of a training step, to time them back to back through faer alone (the
+/// step's matmul floor, benches/examples/belief_step.rs).
+pub fn record_gemms<R>(f: impl FnOnce() -> R) -> (R, Vec<GemmShape>) {
+    let before = RECORDED.with(|r| r.borrow_mut().replace(Vec::new()));
+    let out = f();
+    let shapes = RECORDED.with(|r| std::mem::replace(&mut *r.borrow_mut(), before));
+    (out, shapes.unwrap_or_default())
+}
+
 /// One operand as stored: a row-major `rows × cols` slice, used as is or transposed.
 #[derive(Clone, Copy)]
 pub struct MatOperand<'s, T> {
@@ -59,6 +92,17 @@ pub fn gemm<T: Float>(
     let (m, k, n) = (av.nrows(), av.ncols(), bv.ncols());
     debug_assert_eq!(k, bv.nrows());
     let flops = 2 * (m as u64) * (k as u64) * (n as u64);
+    RECORDED.with(|r| {
+        if let Some(v) = r.borrow_mut().as_mut() {
+            v.push(GemmShape {
+                m,
+                k,
+                n,
+                ta: a.transposed,
+                tb: b.transposed,
+            });
+        }
+    });
     let par = if flops >= PARALLEL_THRESHOLD_FLOPS.load(Ordering::Relaxed) {
         Par::rayon(0)
     } else {
