@@ -130,10 +130,13 @@ fn main() {
     );
 }
 
+/// One distinct product's operands and output.
+type GemmBufs = (GemmShape, Vec<f32>, Vec<f32>, std::cell::RefCell<Vec<f32>>);
+
 /// Products run back to back through faer, one operand set per distinct shape.
 struct GemmPass {
     order: Vec<usize>,
-    bufs: Vec<(GemmShape, Vec<f32>, Vec<f32>, std::cell::RefCell<Vec<f32>>)>,
+    bufs: Vec<GemmBufs>,
 }
 
 impl GemmPass {
