@@ -506,6 +506,23 @@ fn default_job() -> ExitCode {
     }
 }
 
+/// A one-process reproduction's outcome: its table printed and where it is, or the error
+/// (bad input: one line, exit code 2).
+fn table_written(result: Result<String, RlError>, out: &std::path::Path) -> ExitCode {
+    match result {
+        Ok(table) => {
+            println!("{table}");
+            println!("written to {}", out.join("table.md").display());
+            ExitCode::SUCCESS
+        }
+        Err(e @ (RlError::Config(_) | RlError::Env(_))) => fail(e),
+        Err(e) => {
+            eprintln!("delayrl: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     // Rust ignores SIGPIPE, so a print to a closed pipe (`delayrl list | head`) would panic
     // with a backtrace; the default action ends the process quietly, as Unix tools do.
@@ -553,18 +570,10 @@ fn main() -> ExitCode {
                 } else {
                     OutMode::Fresh
                 };
-                return match rl::reproduce::ib_thesis(&out, episodes, mode, progress) {
-                    Ok(table) => {
-                        println!("{table}");
-                        println!("written to {}", out.join("table.md").display());
-                        ExitCode::SUCCESS
-                    }
-                    Err(e @ (RlError::Config(_) | RlError::Env(_))) => fail(e),
-                    Err(e) => {
-                        eprintln!("delayrl: {e}");
-                        ExitCode::from(1)
-                    }
-                };
+                return table_written(
+                    rl::reproduce::ib_thesis(&out, episodes, mode, progress),
+                    &out,
+                );
             }
             if experiment == "belief-models" {
                 if episodes.is_some() || seeds.is_some() || shard.is_some() || cell.is_some() {
@@ -572,24 +581,13 @@ fn main() -> ExitCode {
                         "belief-models measures inference times in one process: it takes --quick, --out and --force only",
                     );
                 }
-                let out = out.unwrap_or_else(default_out);
                 let mode = if force {
                     OutMode::Force
                 } else {
                     OutMode::Fresh
                 };
-                return match rl::reproduce::belief_models(&out, quick, mode) {
-                    Ok(table) => {
-                        println!("{table}");
-                        println!("written to {}", out.join("table.md").display());
-                        ExitCode::SUCCESS
-                    }
-                    Err(e @ (RlError::Config(_) | RlError::Env(_))) => fail(e),
-                    Err(e) => {
-                        eprintln!("delayrl: {e}");
-                        ExitCode::from(1)
-                    }
-                };
+                let out = out.unwrap_or_else(default_out);
+                return table_written(rl::reproduce::belief_models(&out, quick, mode), &out);
             }
             let r = match rl::reproduce::reproduction(&experiment) {
                 Ok(r) => r,

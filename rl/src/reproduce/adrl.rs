@@ -39,13 +39,15 @@ fn mean_from(o: &CellOutcome, from: f64) -> f64 {
     tail.iter().map(|e| e.mean).sum::<f64>() / tail.len() as f64
 }
 
-fn group<'a>(outs: &'a [CellOutcome], keys: &[(&str, &str)]) -> Vec<&'a CellOutcome> {
+/// The outcomes whose labels match every `(key, value)`.
+pub(super) fn group<'a>(outs: &'a [CellOutcome], keys: &[(&str, &str)]) -> Vec<&'a CellOutcome> {
     outs.iter()
         .filter(|o| keys.iter().all(|(k, v)| o.label(k) == *v))
         .collect()
 }
 
-fn series(label: &str, outs: &[&CellOutcome], x_scale: f64) -> Series {
+/// One method's curves: each outcome's evaluations, x scaled by `x_scale`.
+pub(super) fn series(label: &str, outs: &[&CellOutcome], x_scale: f64) -> Series {
     Series {
         label: label.into(),
         runs: outs

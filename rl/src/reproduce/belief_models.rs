@@ -19,6 +19,7 @@ use std::time::Instant;
 use envs::AgentView;
 
 use super::table::Published;
+use super::walkers::paper_rows;
 use crate::RlError;
 use crate::belief::{Belief, BeliefConfig, BeliefKind, Normaliser};
 use crate::run::{OutMode, check_out_dir, prepare_out_dir};
@@ -82,24 +83,12 @@ fn models(delay: usize) -> Vec<Model> {
     ]
 }
 
-#[derive(serde::Deserialize)]
-struct PaperFile {
-    rows: Vec<PaperRow>,
-}
-#[derive(serde::Deserialize)]
-struct PaperRow {
-    labels: serde_json::Map<String, serde_json::Value>,
-    values: serde_json::Map<String, serde_json::Value>,
-}
-
 /// The paper's (parameters in M, inference ms) of `row`.
 fn paper(row: &str) -> Option<(f64, Published)> {
-    let file: PaperFile = serde_json::from_str(include_str!(
+    let rows = paper_rows(include_str!(
         "../../data/paper-tables/belief_model_params_inference_table3.json"
-    ))
-    .expect("the bundled table parses");
-    let r = file
-        .rows
+    ));
+    let r = rows
         .iter()
         .find(|r| r.labels.get("model").and_then(|v| v.as_str()) == Some(row))?;
     let params = r.values.get("Total Parameters (M)")?.as_f64()?;

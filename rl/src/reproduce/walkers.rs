@@ -21,8 +21,9 @@
 
 use std::collections::BTreeMap;
 
+use super::adrl::{group, series};
 use super::grid::{BELIEF_FILE, BeliefJob, Cell, CellOutcome, DatasetJob, GridOptions, Job};
-use super::table::{CurveGroup, Published, ReproTable, Run, Series, Stat, TableCell, TableRow};
+use super::table::{CurveGroup, Published, ReproTable, Stat, TableCell, TableRow};
 use crate::RlError;
 use crate::belief::{BeliefFile, BeliefKind};
 use crate::dataset::Kind;
@@ -395,19 +396,21 @@ fn method_cell(
 /// 1 head and policy head.
 const VDPO_GRID_MODEL: [(&str, i64); 3] = [("d_model", 64), ("layers", 2), ("d_ff", 128)];
 
+/// A bundled paper table (rl/data/paper-tables): rows of labels and values, and what the
+/// paper printed where a value is not a number (`raw`: "×").
 #[derive(serde::Deserialize)]
 struct PaperFile {
     rows: Vec<PaperRow>,
 }
 #[derive(serde::Deserialize)]
-struct PaperRow {
-    labels: serde_json::Map<String, serde_json::Value>,
-    values: serde_json::Map<String, serde_json::Value>,
+pub(super) struct PaperRow {
+    pub labels: serde_json::Map<String, serde_json::Value>,
+    pub values: serde_json::Map<String, serde_json::Value>,
     #[serde(default)]
-    raw: serde_json::Map<String, serde_json::Value>,
+    pub raw: serde_json::Map<String, serde_json::Value>,
 }
 
-fn paper_rows(text: &str) -> Vec<PaperRow> {
+pub(super) fn paper_rows(text: &str) -> Vec<PaperRow> {
     serde_json::from_str::<PaperFile>(text)
         .expect("the bundled paper table parses")
         .rows
@@ -459,13 +462,9 @@ impl Normaliser {
             None,
             0,
         )?;
-        let ret_df = group(outs, &[("a_task", task), ("c_method", "SAC-delay-free")])
-            .iter()
-            .map(|o| (o.seed(), o.summary.final_eval_mean))
-            .collect();
         Ok(Normaliser {
             ret_rand: rand.return_mean,
-            ret_df,
+            ret_df: ret_df(task, outs),
         })
     }
     fn normalised(&self, o: &CellOutcome) -> Option<(u64, f64)> {
@@ -485,25 +484,6 @@ impl Normaliser {
                 .collect::<Vec<_>>()
                 .join(", ")
         )
-    }
-}
-
-fn group<'a>(outs: &'a [CellOutcome], keys: &[(&str, &str)]) -> Vec<&'a CellOutcome> {
-    outs.iter()
-        .filter(|o| keys.iter().all(|(k, v)| o.label(k) == *v))
-        .collect()
-}
-
-fn series(label: &str, outs: &[&CellOutcome]) -> Series {
-    Series {
-        label: label.into(),
-        runs: outs
-            .iter()
-            .map(|o| Run {
-                seed: o.seed(),
-                points: o.curve(),
-            })
-            .collect(),
     }
 }
 
@@ -605,21 +585,35 @@ fn vdpo_line(g: &WalkerGrid) -> Option<String> {
 
 const WALKERS_NOTE: &str = "Our walkers are the planar simulator's Hopper/Walker2d/HalfCheetah (MuJoCo's models and contacts; README, Environments), not MuJoCo itself.";
 
+/// What every table of `g` starts from: the paper's rows, its columns of our methods, and
+/// the paper's names of the tasks this run has.
+fn frame(g: &WalkerGrid, opts: &GridOptions) -> (Vec<PaperRow>, Vec<&'static str>, Vec<String>) {
+    let columns = g.methods.iter().map(|m| m.paper).collect();
+    let ours = tasks(opts)
+        .iter()
+        .map(|t| paper_task(t, g.version))
+        .collect();
+    (paper_rows(g.paper), columns, ours)
+}
+
+/// Ret_df of `task` per seed: the final evaluation of its delay-free SAC cell.
+fn ret_df(task: &str, outs: &[CellOutcome]) -> BTreeMap<u64, f64> {
+    group(outs, &[("a_task", task), ("c_method", "SAC-delay-free")])
+        .iter()
+        .map(|o| (o.seed(), o.summary.final_eval_mean))
+        .collect()
+}
+
 /// The normalised table of `g` beside the paper's.
 pub(super) fn table(
     g: &WalkerGrid,
     opts: &GridOptions,
     outs: &[CellOutcome],
 ) -> Result<ReproTable, RlError> {
-    let paper = paper_rows(g.paper);
-    let columns: Vec<&str> = g.methods.iter().map(|m| m.paper).collect();
+    let (paper, columns, ours) = frame(g, opts);
     let mut rows = Vec::new();
     let mut curves = Vec::new();
     let mut refs = Vec::new();
-    let ours: Vec<String> = tasks(opts)
-        .iter()
-        .map(|t| paper_task(t, g.version))
-        .collect();
     for (task, ptask) in tasks(opts).into_iter().zip(&ours) {
         let norm = Normaliser::new(task, outs)?;
         refs.push(norm.line(ptask));
@@ -645,10 +639,10 @@ pub(super) fn table(
                     paper: published,
                     note: None,
                 });
-                series_here.push(series(m.name, &runs));
+                series_here.push(series(m.name, &runs, 1.0));
             }
             let df = group(outs, &[("a_task", task), ("c_method", "SAC-delay-free")]);
-            series_here.push(series("SAC, delay-free", &df));
+            series_here.push(series("SAC, delay-free", &df, 1.0));
             rows.push(TableRow {
                 label: format!("{ptask}, {}", g.delay_text(d)),
                 cells,
@@ -718,14 +712,9 @@ pub(super) fn steps_table(
     opts: &GridOptions,
     outs: &[CellOutcome],
 ) -> Result<ReproTable, RlError> {
-    let paper = paper_rows(g.paper);
-    let columns: Vec<&str> = g.methods.iter().map(|m| m.paper).collect();
+    let (paper, columns, ours) = frame(g, opts);
     let d = g.delays(opts)[0];
     let dl = g.delay_label(d);
-    let ours: Vec<String> = tasks(opts)
-        .iter()
-        .map(|t| paper_task(t, g.version))
-        .collect();
     let paper_cell = |row: Option<&PaperRow>, column: &str| -> (Option<Published>, bool) {
         let never = row
             .and_then(|r| r.raw.get(column))
@@ -736,11 +725,7 @@ pub(super) fn steps_table(
     let mut rows = Vec::new();
     let mut refs = Vec::new();
     for (task, ptask) in tasks(opts).into_iter().zip(&ours) {
-        let df = group(outs, &[("a_task", task), ("c_method", "SAC-delay-free")]);
-        let ret_df: BTreeMap<u64, f64> = df
-            .iter()
-            .map(|o| (o.seed(), o.summary.final_eval_mean))
-            .collect();
+        let ret_df = ret_df(task, outs);
         refs.push(format!(
             "{ptask}: Ret_df = {} (delay-free SAC's final evaluation, per seed)",
             ret_df
