@@ -178,11 +178,7 @@ fn belief_summary(quick: bool) -> String {
 }
 
 fn belief_id(task: &str, kind: BeliefKind, d: usize) -> String {
-    let k = match kind {
-        BeliefKind::Transformer => "transformer",
-        BeliefKind::Recursive => "recursive",
-    };
-    format!("{task}_belief_{k}_d{d}")
+    format!("{task}_belief_{}_d{d}", kind.name())
 }
 
 /// The pipeline's cells for `task`: a medium SAC run, the datasets, the beliefs.
@@ -263,14 +259,7 @@ fn belief_cells(
                 &[
                     ("a_task", task.into()),
                     ("b_job", "belief".into()),
-                    (
-                        "c_kind",
-                        match kind {
-                            BeliefKind::Transformer => "transformer",
-                            BeliefKind::Recursive => "recursive",
-                        }
-                        .into(),
-                    ),
+                    ("c_kind", kind.name().into()),
                     ("d_delay", format!("d{d}")),
                 ],
             );
