@@ -424,6 +424,13 @@ fn paper_row<'a>(rows: &'a [PaperRow], task: &str, delay: Option<usize>) -> Opti
     })
 }
 
+/// Whether the paper printed "×" (never within the budget) in `column` of `row`.
+fn paper_never(row: Option<&PaperRow>, column: &str) -> bool {
+    row.and_then(|r| r.raw.get(column))
+        .and_then(|v| v.as_str())
+        .is_some_and(|s| s.trim() == "×")
+}
+
 fn paper_value(row: Option<&PaperRow>, column: &str) -> Option<Published> {
     let v = row?.values.get(column)?;
     if let Some(x) = v.as_f64() {
@@ -507,11 +514,7 @@ fn unavailable_rows(
                 .iter()
                 .map(|c| {
                     // VDPO's steps table prints "×" (never within the budget) as its number
-                    let never = r
-                        .raw
-                        .get(*c)
-                        .and_then(|v| v.as_str())
-                        .is_some_and(|s| s.trim() == "×");
+                    let never = paper_never(Some(r), c);
                     TableCell {
                         ours: None,
                         paper: paper_value(Some(r), c),
@@ -704,13 +707,6 @@ pub(super) fn steps_table(
     let (paper, columns, ours) = frame(g, opts);
     let d = g.delays(opts)[0];
     let dl = g.delay_label(d);
-    let paper_cell = |row: Option<&PaperRow>, column: &str| -> (Option<Published>, bool) {
-        let never = row
-            .and_then(|r| r.raw.get(column))
-            .and_then(|v| v.as_str())
-            .is_some_and(|s| s.trim() == "×");
-        (paper_value(row, column), never)
-    };
     let mut rows = Vec::new();
     let mut refs = Vec::new();
     for (task, ptask) in tasks(opts).into_iter().zip(&ours) {
@@ -726,7 +722,7 @@ pub(super) fn steps_table(
         let prow = paper_row(&paper, ptask, None);
         let mut cells = Vec::new();
         for m in g.methods {
-            let (published, paper_never) = paper_cell(prow, m.paper);
+            let (published, paper_never) = (paper_value(prow, m.paper), paper_never(prow, m.paper));
             if m.algo.is_none() {
                 cells.push(not_implemented(published));
                 continue;
