@@ -11,11 +11,11 @@ use crate::kernels::attention::{
 };
 use crate::kernels::axis::for_each_lane;
 use crate::kernels::broadcast::{Side, binary_backward};
+use crate::kernels::dispatch;
 use crate::kernels::elementwise::{acc1, acc2, acc3};
 use crate::kernels::matmul::{MatOperand, MatmulPlan, gemm};
-use crate::kernels::reduce::lane_sum;
 use crate::ops_support::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
-use crate::ops_support::{invert_perm, permute_copy, row_stats};
+use crate::ops_support::{LayerNormBackward, invert_perm, permute_copy};
 use crate::{Float, Grads, Graph, Shape, Tensor, Var, pool};
 
 /// Per-node gradient slots for one sweep.
@@ -173,7 +173,19 @@ fn backward_node<T: Float>(
                 let (dst, fresh) = store.slot(v, sv);
                 macro_rules! bw {
                     ($f:expr) => {
-                        binary_backward(dst, fresh, side, g, ad, sa, bd, sb, sy, $f)
+                        binary_backward(
+                            dst,
+                            fresh,
+                            side,
+                            g,
+                            ad,
+                            sa,
+                            bd,
+                            sb,
+                            sy,
+                            #[inline(always)]
+                            $f,
+                        )
                     };
                 }
                 match (op, side) {
@@ -240,7 +252,16 @@ fn backward_node<T: Float>(
             let (dst, fresh) = store.slot(x, shape(x));
             macro_rules! bw {
                 ($f:expr) => {
-                    acc3(dst, fresh, g, xd, y, $f)
+                    // inlined into the dispatched loop (GELU's would be a call per element)
+                    acc3(
+                        dst,
+                        fresh,
+                        g,
+                        xd,
+                        y,
+                        #[inline(always)]
+                        $f,
+                    )
                 };
             }
             match op {
@@ -603,29 +624,16 @@ fn backward_node<T: Float>(
             // dx = r·(dx̂ − mean(dx̂) − x̂·mean(dx̂·x̂)) with dx̂ = dy·γ
             let sx = shape(x);
             let d = sx.last().max(1);
-            let (xd, gd) = (data(x), data(gamma));
-            let inv_d = T::ONE / T::from_usize(d);
-            // one pass per row: its statistics, then dx, and dγ accumulated on the way
             let mut dgamma = need(gamma).then(|| Tensor::<T>::zeros([d]));
             let mut dx = need(x).then(|| store.slot(x, sx));
-            let rows = xd.chunks_exact(d).zip(g.chunks_exact(d)).enumerate();
-            for (r, (row, gr)) in rows {
-                let (mean, rstd) = row_stats(row, eps);
-                if let Some(dg) = dgamma.as_mut() {
-                    for ((o, &v), &gy) in dg.data_mut().iter_mut().zip(row).zip(gr) {
-                        *o += gy * (v - mean) * rstd;
-                    }
-                }
-                if let Some((dst, fresh)) = dx.as_mut() {
-                    let m1 = lane_sum(d, |c| gr[c] * gd[c]) * inv_d;
-                    let m2 = lane_sum(d, |c| gr[c] * gd[c] * (row[c] - mean) * rstd) * inv_d;
-                    let dr = &mut dst[r * d..(r + 1) * d];
-                    for (((o, &v), &gy), &ga) in dr.iter_mut().zip(row).zip(gr).zip(gd) {
-                        let val = rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
-                        if *fresh { *o = val } else { *o += val }
-                    }
-                }
-            }
+            dispatch(LayerNormBackward {
+                x: data(x),
+                gamma: data(gamma),
+                dy: g,
+                eps,
+                dgamma: dgamma.as_mut().map(|t| t.data_mut()),
+                dx: dx.as_mut().map(|(dst, fresh)| (&mut **dst, *fresh)),
+            });
             if let Some(dg) = dgamma {
                 store.give(gamma, dg);
             }

@@ -8,7 +8,7 @@
 /// Buffers shorter than this go straight to the allocator: its small-size caches are as fast.
 const MIN_POOLED_LEN: usize = 64;
 /// Most bytes one thread keeps per element type; past it, returned buffers are freed.
-const MAX_RETAINED_BYTES: usize = 256 << 20;
+const MAX_RETAINED_BYTES: usize = 1 << 30;
 
 /// Free buffers of one element type, by length.
 pub struct Pool<T> {

@@ -1,6 +1,6 @@
 //! The belief transformer's training step (forward + backward + AdamW) and its per-step
 //! inference (one view → Δ forecasts) at the shapes of benches/python/bench_belief_transformer.py:
-//! `belief_step vdpo|dfbt32|dfbt128|ci [repeats]`. Prints one JSON line (µs per call), with
+//! `belief_step vdpo|dfbt32|dfbt128|ci [repeats [steps]]`. Prints one JSON line (µs per call), with
 //! the step's matmul floor: every GEMM of the step run back to back through faer, timed
 //! interleaved with the steps (step, floor, step, floor, …).
 use autograd::kernels::matmul::{GemmShape, MatOperand, gemm, record_gemms};
@@ -58,6 +58,13 @@ fn main() {
     };
     for _ in 0..2 {
         step();
+    }
+    // `belief_step SHAPE N steps`: N training steps and nothing else (for a profiler)
+    if std::env::args().nth(3).as_deref() == Some("steps") {
+        for _ in 0..repeats {
+            step();
+        }
+        return;
     }
     // the step's matmul floor: every product its tape ran through faer (recorded), plus the
     // attention's per-(sequence, head) products, which our fused kernel computes in direct

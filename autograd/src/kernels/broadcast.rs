@@ -5,6 +5,7 @@
 //! causal mask), a column `[..., 1]` repeated along the last axis (per-row statistics); one
 //! generic index-mapping loop for everything else.
 
+use super::{Kernel, dispatch};
 use crate::shape::MAX_RANK;
 use crate::{Float, Shape};
 
@@ -71,7 +72,8 @@ fn broadcast_strides(side: Shape, out: Shape) -> [usize; MAX_RANK] {
 }
 
 /// Calls `f(out_index, a_index, b_index)` for every output element, in row-major order.
-#[inline]
+/// (Always inlined: the binary kernels below run it inside their dispatched loop.)
+#[inline(always)]
 pub fn for_each_index(sa: Shape, sb: Shape, so: Shape, mut f: impl FnMut(usize, usize, usize)) {
     let no = so.numel();
     match pattern(sa, sb, so) {
@@ -126,7 +128,40 @@ pub fn for_each_index(sa: Shape, sb: Shape, so: Shape, mut f: impl FnMut(usize, 
     }
 }
 
-/// `out[o] = f(a[ia], b[ib])` over the broadcast of `sa` and `sb` (= `so`).
+struct BinaryForward<'s, T, F> {
+    out: &'s mut [T],
+    a: &'s [T],
+    sa: Shape,
+    b: &'s [T],
+    sb: Shape,
+    so: Shape,
+    f: F,
+}
+
+impl<T: Float, F: Fn(T, T) -> T> Kernel for BinaryForward<'_, T, F> {
+    #[inline(always)]
+    fn run(self) {
+        let BinaryForward {
+            out,
+            a,
+            sa,
+            b,
+            sb,
+            so,
+            f,
+        } = self;
+        if sa == sb {
+            for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+                *o = f(x, y);
+            }
+            return;
+        }
+        for_each_index(sa, sb, so, |o, ia, ib| out[o] = f(a[ia], b[ib]));
+    }
+}
+
+/// `out[o] = f(a[ia], b[ib])` over the broadcast of `sa` and `sb` (= `so`), dispatched to
+/// the best instruction set (kernels/elementwise.rs says why the bits do not depend on it).
 #[inline]
 pub fn binary_forward<T: Float>(
     out: &mut [T],
@@ -137,13 +172,15 @@ pub fn binary_forward<T: Float>(
     so: Shape,
     f: impl Fn(T, T) -> T,
 ) {
-    if sa == sb {
-        for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
-            *o = f(x, y);
-        }
-        return;
-    }
-    for_each_index(sa, sb, so, |o, ia, ib| out[o] = f(a[ia], b[ib]));
+    dispatch(BinaryForward {
+        out,
+        a,
+        sa,
+        b,
+        sb,
+        so,
+        f,
+    });
 }
 
 /// Which operand a gradient is for.
@@ -151,6 +188,55 @@ pub fn binary_forward<T: Float>(
 pub enum Side {
     Lhs,
     Rhs,
+}
+
+struct BinaryBackward<'s, T, G> {
+    dst: &'s mut [T],
+    fresh: bool,
+    side: Side,
+    dy: &'s [T],
+    a: &'s [T],
+    sa: Shape,
+    b: &'s [T],
+    sb: Shape,
+    so: Shape,
+    g: G,
+}
+
+impl<T: Float, G: Fn(T, T, T) -> T> Kernel for BinaryBackward<'_, T, G> {
+    #[inline(always)]
+    fn run(self) {
+        let BinaryBackward {
+            dst,
+            fresh,
+            side,
+            dy,
+            a,
+            sa,
+            b,
+            sb,
+            so,
+            g,
+        } = self;
+        let side_shape = if side == Side::Lhs { sa } else { sb };
+        if fresh {
+            // A broadcast side receives several contributions per element: start from zero.
+            if side_shape.numel() != so.numel() {
+                dst.fill(T::ZERO);
+            } else {
+                // One contribution each: overwrite directly.
+                for_each_index(sa, sb, so, |o, ia, ib| {
+                    let i = if side == Side::Lhs { ia } else { ib };
+                    dst[i] = g(dy[o], a[ia], b[ib]);
+                });
+                return;
+            }
+        }
+        for_each_index(sa, sb, so, |o, ia, ib| {
+            let i = if side == Side::Lhs { ia } else { ib };
+            dst[i] += g(dy[o], a[ia], b[ib]);
+        });
+    }
 }
 
 /// Gradient of one operand: `dst[i_side] (=|+=) Σ g(dy[o], a[ia], b[ib])` over the output
@@ -173,22 +259,16 @@ pub fn binary_backward<T: Float>(
         super::elementwise::acc3(dst, fresh, dy, a, b, g);
         return;
     }
-    let side_shape = if side == Side::Lhs { sa } else { sb };
-    if fresh {
-        // A broadcast side receives several contributions per element: start from zero.
-        if side_shape.numel() != so.numel() {
-            dst.fill(T::ZERO);
-        } else {
-            // One contribution each: overwrite directly.
-            for_each_index(sa, sb, so, |o, ia, ib| {
-                let i = if side == Side::Lhs { ia } else { ib };
-                dst[i] = g(dy[o], a[ia], b[ib]);
-            });
-            return;
-        }
-    }
-    for_each_index(sa, sb, so, |o, ia, ib| {
-        let i = if side == Side::Lhs { ia } else { ib };
-        dst[i] += g(dy[o], a[ia], b[ib]);
+    dispatch(BinaryBackward {
+        dst,
+        fresh,
+        side,
+        dy,
+        a,
+        sa,
+        b,
+        sb,
+        so,
+        g,
     });
 }

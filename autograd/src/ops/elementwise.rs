@@ -37,7 +37,16 @@ impl<'a, T: Float> Graph<'a, T> {
         let (da, db) = (self.data(a), self.data(b));
         macro_rules! fwd {
             ($f:expr) => {
-                broadcast::binary_forward(&mut out, da, sa, db, sb, so, $f)
+                broadcast::binary_forward(
+                    &mut out,
+                    da,
+                    sa,
+                    db,
+                    sb,
+                    so,
+                    #[inline(always)]
+                    $f,
+                )
             };
         }
         match op {
@@ -115,19 +124,31 @@ impl<'a, T: Float> Graph<'a, T> {
     fn unary(&mut self, op: UnaryOp<T>, x: Var) -> Var {
         let xs = self.data(x);
         let mut out = pool::take_for_overwrite(xs.len());
+        // each closure inlined into the dispatched loop, so that it vectorises with it
+        // (a heavy one such as GELU's is otherwise called once per element)
+        macro_rules! fwd {
+            ($f:expr) => {
+                map1(
+                    &mut out,
+                    xs,
+                    #[inline(always)]
+                    $f,
+                )
+            };
+        }
         match op {
-            UnaryOp::Exp => map1(&mut out, xs, |v| v.exp()),
-            UnaryOp::Log => map1(&mut out, xs, |v| v.ln()),
-            UnaryOp::Sqrt => map1(&mut out, xs, |v| v.sqrt()),
-            UnaryOp::Abs => map1(&mut out, xs, |v| v.abs()),
-            UnaryOp::Square => map1(&mut out, xs, |v| v * v),
-            UnaryOp::Tanh => map1(&mut out, xs, |v| v.tanh()),
-            UnaryOp::Sigmoid => map1(&mut out, xs, sigmoid),
-            UnaryOp::Relu => map1(&mut out, xs, |v| if v > T::ZERO { v } else { T::ZERO }),
+            UnaryOp::Exp => fwd!(|v| v.exp()),
+            UnaryOp::Log => fwd!(|v| v.ln()),
+            UnaryOp::Sqrt => fwd!(|v| v.sqrt()),
+            UnaryOp::Abs => fwd!(|v| v.abs()),
+            UnaryOp::Square => fwd!(|v| v * v),
+            UnaryOp::Tanh => fwd!(|v| v.tanh()),
+            UnaryOp::Sigmoid => fwd!(|v| sigmoid(v)),
+            UnaryOp::Relu => fwd!(|v| if v > T::ZERO { v } else { T::ZERO }),
             UnaryOp::LeakyRelu(slope) => {
-                map1(&mut out, xs, |v| if v > T::ZERO { v } else { slope * v })
+                fwd!(|v| if v > T::ZERO { v } else { slope * v })
             }
-            UnaryOp::Elu(alpha) => map1(&mut out, xs, |v| {
+            UnaryOp::Elu(alpha) => fwd!(|v| {
                 if v > T::ZERO {
                     v
                 } else {
@@ -135,19 +156,17 @@ impl<'a, T: Float> Graph<'a, T> {
                 }
             }),
             // log(1 + e^x) = max(x, 0) + log1p(e^{-|x|}): no overflow for large |x|
-            UnaryOp::Softplus => map1(&mut out, xs, |v| v.maxf(T::ZERO) + (-v.abs()).exp().ln_1p()),
+            UnaryOp::Softplus => fwd!(|v| v.maxf(T::ZERO) + (-v.abs()).exp().ln_1p()),
             UnaryOp::GeluTanh => {
                 let (c, k) = (T::from_f64(GELU_C), T::from_f64(GELU_K));
-                map1(&mut out, xs, |v| {
-                    T::HALF * v * (T::ONE + (c * (v + k * v * v * v)).tanh_kernel())
-                })
+                fwd!(|v| { T::HALF * v * (T::ONE + (c * (v + k * v * v * v)).tanh_kernel()) })
             }
             UnaryOp::GeluErf => {
                 let r = T::from_f64(FRAC_1_SQRT_2);
-                map1(&mut out, xs, |v| T::HALF * v * (T::ONE + (v * r).erf()))
+                fwd!(|v| T::HALF * v * (T::ONE + (v * r).erf()))
             }
-            UnaryOp::Clamp(lo, hi) => map1(&mut out, xs, |v| v.maxf(lo).minf(hi)),
-            UnaryOp::Powf(p) => map1(&mut out, xs, |v| v.powf(p)),
+            UnaryOp::Clamp(lo, hi) => fwd!(|v| v.maxf(lo).minf(hi)),
+            UnaryOp::Powf(p) => fwd!(|v| v.powf(p)),
         }
         let t = Tensor::from_vec(self.shape(x), out);
         self.push_op(t, Op::Unary(op, x), &[x])

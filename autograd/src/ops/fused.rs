@@ -2,6 +2,7 @@
 
 use crate::graph::Op;
 use crate::kernels::reduce::lane_sum;
+use crate::kernels::{Kernel, dispatch};
 use crate::{Float, Graph, Tensor, Var, pool};
 
 impl<'a, T: Float> Graph<'a, T> {
@@ -77,15 +78,13 @@ impl<'a, T: Float> Graph<'a, T> {
         }
         let (xd, gd, bd) = (self.data(x), self.data(gamma), self.data(beta));
         let mut out = pool::take_for_overwrite(sx.numel());
-        for (row, o) in xd
-            .chunks_exact(d.max(1))
-            .zip(out.chunks_exact_mut(d.max(1)))
-        {
-            let (mean, rstd) = row_stats(row, eps);
-            for (((o, &v), &g), &b) in o.iter_mut().zip(row).zip(gd).zip(bd) {
-                *o = (v - mean) * rstd * g + b;
-            }
-        }
+        dispatch(LayerNormRows {
+            x: xd,
+            gamma: gd,
+            beta: bd,
+            eps,
+            out: &mut out,
+        });
         let op = Op::LayerNorm {
             x,
             gamma,
@@ -93,5 +92,80 @@ impl<'a, T: Float> Graph<'a, T> {
             eps,
         };
         self.push_op(Tensor::from_vec(sx, out), op, &[x, gamma, beta])
+    }
+}
+
+/// Layer norm's forward rows: `out = (x − μ)·r·γ + β` per row of `x` (dispatched: AVX2
+/// where the machine has it, same bits as baseline, kernels/elementwise.rs).
+struct LayerNormRows<'s, T> {
+    x: &'s [T],
+    gamma: &'s [T],
+    beta: &'s [T],
+    eps: T,
+    out: &'s mut [T],
+}
+
+impl<T: Float> Kernel for LayerNormRows<'_, T> {
+    #[inline(always)]
+    fn run(self) {
+        let d = self.gamma.len().max(1);
+        for (row, o) in self.x.chunks_exact(d).zip(self.out.chunks_exact_mut(d)) {
+            let (mean, rstd) = row_stats(row, self.eps);
+            for (((o, &v), &g), &b) in o.iter_mut().zip(row).zip(self.gamma).zip(self.beta) {
+                *o = (v - mean) * rstd * g + b;
+            }
+        }
+    }
+}
+
+/// Layer norm's backward rows (x̂ = (x − μ)·r, r = 1/√(σ² + eps), y = x̂γ + β, dx̂ = dy·γ):
+/// `dγ += Σ_rows dy·x̂` and `dx (=|+=) r·(dx̂ − mean(dx̂) − x̂·mean(dx̂·x̂))`, one pass per row
+/// that recomputes its statistics. Dispatched like the forward.
+pub(crate) struct LayerNormBackward<'s, T> {
+    pub x: &'s [T],
+    pub gamma: &'s [T],
+    pub dy: &'s [T],
+    pub eps: T,
+    pub dgamma: Option<&'s mut [T]>,
+    /// dx's buffer and whether it is fresh (overwrite) or adds
+    pub dx: Option<(&'s mut [T], bool)>,
+}
+
+impl<T: Float> Kernel for LayerNormBackward<'_, T> {
+    #[inline(always)]
+    fn run(self) {
+        let LayerNormBackward {
+            x,
+            gamma,
+            dy,
+            eps,
+            mut dgamma,
+            mut dx,
+        } = self;
+        let d = gamma.len().max(1);
+        let inv_d = T::ONE / T::from_usize(d);
+        for (r, (row, gr)) in x.chunks_exact(d).zip(dy.chunks_exact(d)).enumerate() {
+            let (mean, rstd) = row_stats(row, eps);
+            if let Some(dg) = dgamma.as_deref_mut() {
+                for ((o, &v), &gy) in dg.iter_mut().zip(row).zip(gr) {
+                    *o += gy * (v - mean) * rstd;
+                }
+            }
+            if let Some((dst, fresh)) = dx.as_mut() {
+                let m1 = lane_sum(d, |c| gr[c] * gamma[c]) * inv_d;
+                let m2 = lane_sum(d, |c| gr[c] * gamma[c] * (row[c] - mean) * rstd) * inv_d;
+                let dr = &mut dst[r * d..(r + 1) * d];
+                let terms = dr.iter_mut().zip(row).zip(gr).zip(gamma);
+                if *fresh {
+                    for (((o, &v), &gy), &ga) in terms {
+                        *o = rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
+                    }
+                } else {
+                    for (((o, &v), &gy), &ga) in terms {
+                        *o += rstd * (gy * ga - m1 - (v - mean) * rstd * m2);
+                    }
+                }
+            }
+        }
     }
 }

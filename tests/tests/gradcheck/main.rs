@@ -4,6 +4,7 @@
 
 mod attention;
 mod belief;
+mod builds;
 mod composite;
 mod dcac;
 mod elementwise;
