@@ -7,7 +7,10 @@
 
 /// Buffers shorter than this go straight to the allocator: its small-size caches are as fast.
 const MIN_POOLED_LEN: usize = 64;
-/// Most bytes one thread keeps per element type; past it, returned buffers are freed.
+/// Most bytes one thread keeps per element type; past it, returned buffers are freed. A
+/// belief transformer's step at batch 256 (benches/examples/belief_step.rs) frees more than
+/// the former 256 MB cap each step, so its largest buffers were fresh, page-faulted mappings
+/// every step; 1 GiB holds a whole step. What a thread keeps is what its last step used.
 const MAX_RETAINED_BYTES: usize = 1 << 30;
 
 /// Free buffers of one element type, by length.

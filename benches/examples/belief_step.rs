@@ -131,6 +131,8 @@ fn main() {
             "dense_floor_us": stats(dense.clone()),
             "attention_products": attention.len(), "attention_gflop": gflop(&attention),
             "attention_faer_us": stats(attn),
+            // what the buffer pool holds after the steps: about what one step's tape frees
+            "pool_retained_mb": autograd::pool::retained_bytes::<f32>() as f64 / 1e6,
             "train_over_dense_floor": stats(over_dense),
             "train_over_dense_plus_attention": stats(over_all),
         })
