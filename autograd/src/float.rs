@@ -31,6 +31,7 @@ pub trait Float:
     + Serialize
     + DeserializeOwned
     + sealed::Sealed
+    + crate::kernels::Lanes
     + 'static
 {
     const ZERO: Self;

@@ -17,8 +17,9 @@
 //! results are the same bit for bit on every machine path (a gradient-check test runs both
 //! builds through `with_baseline_kernels` and compares them).
 
-use super::{Kernel, dispatch};
+use super::{Kernel, SimdKernel, dispatch, dispatch_simd};
 use crate::Float;
+use pulp::Simd;
 
 /// Sizes of one attention call.
 #[derive(Clone, Copy, Debug)]
@@ -62,9 +63,9 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
         c: &'s [T],
         out: &'s mut [T],
     }
-    impl<T: Float> Kernel for RowDots<'_, T> {
+    impl<T: Float> SimdKernel for RowDots<'_, T> {
         #[inline(always)]
-        fn run(self) {
+        fn run<S: Simd>(self, simd: S) {
             let RowDots { dims, a, c, out } = self;
             let AttentionDims { tq, tk, dh, .. } = dims;
             // c of one head, transposed to [dh, Tk] so the inner loop runs along j
@@ -79,6 +80,7 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
                     }
                     let a_at = |i: usize| dims.token(b, i, tq, h);
                     weighted_sums(
+                        simd,
                         out,
                         tq,
                         |i| dims.head_row(b, h, i),
@@ -93,7 +95,7 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
         }
     }
     check_lengths(dims, a.len(), c.len(), out.len());
-    dispatch(RowDots { dims, a, c, out });
+    dispatch_simd(RowDots { dims, a, c, out });
 }
 
 /// In place on `[B, H, Tq, Tk]` scores: `p = softmax_rows(scale·s + mask)`, where `mask` is
@@ -236,9 +238,9 @@ fn weighted_head_rows<T: Float>(
         out: &'s mut [T],
         fresh: bool,
     }
-    impl<T: Float> Kernel for WeightedHeadRows<'_, T> {
+    impl<T: Float> SimdKernel for WeightedHeadRows<'_, T> {
         #[inline(always)]
-        fn run(self) {
+        fn run<S: Simd>(self, simd: S) {
             let WeightedHeadRows {
                 dims,
                 w,
@@ -255,6 +257,7 @@ fn weighted_head_rows<T: Float>(
                 for h in 0..dims.heads {
                     let w0 = dims.head_row(b, h, 0);
                     weighted_sums(
+                        simd,
                         out,
                         n_out,
                         |r| dims.token(b, r, n_out, h),
@@ -279,7 +282,7 @@ fn weighted_head_rows<T: Float>(
             && out.len() == dims.batch * n_out * dims.width(),
         "weighted_head_rows: lengths"
     );
-    dispatch(WeightedHeadRows {
+    dispatch_simd(WeightedHeadRows {
         dims,
         w,
         transposed,
@@ -289,11 +292,8 @@ fn weighted_head_rows<T: Float>(
     });
 }
 
-/// Lanes of one accumulator: with a constant width it lives in vector registers for the
-/// whole sum (two AVX2 registers of f32).
-const LANES: usize = 16;
 /// Output rows summed together: their independent accumulators hide the add latency that a
-/// single in-order sum would wait on (4 rows × 16 lanes = 8 AVX2 registers).
+/// single in-order sum would wait on (4 rows × 2 vectors = 8 AVX2 registers).
 const ROWS: usize = 4;
 
 /// For every output row r < `n_out`: `out[at(r) + l] (=|+=) Σ_s weight(r, s) · row(s)[l]`,
@@ -302,7 +302,8 @@ const ROWS: usize = 4;
 /// overwrites, otherwise adds. The core of every kernel above.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn weighted_sums<'r, T: Float + 'r>(
+fn weighted_sums<'r, S: Simd, T: Float + 'r>(
+    simd: S,
     out: &mut [T],
     n_out: usize,
     at: impl Fn(usize) -> usize,
@@ -312,66 +313,123 @@ fn weighted_sums<'r, T: Float + 'r>(
     weight: impl Fn(usize, usize) -> T,
     row: impl Fn(usize) -> &'r [T],
 ) {
-    let mut first = 0;
-    while first < n_out {
-        if first + ROWS <= n_out {
-            block::<ROWS, T>(out, first, &at, width, fresh, n, &weight, &row);
-            first += ROWS;
+    // lanes outermost: the n rows' slice of the current lanes (n · 2 vectors) stays in L1
+    // while every block of output rows reads it, where rows outermost would stream all
+    // n · width inputs from L2 once per block
+    let v = T::vcount::<S>();
+    let mut start = 0;
+    while start < width {
+        let lanes = if start + 2 * v <= width {
+            2 * v
+        } else if start + v <= width {
+            v
         } else {
-            block::<1, T>(out, first, &at, width, fresh, n, &weight, &row);
-            first += 1;
+            1
+        };
+        let mut first = 0;
+        while first < n_out {
+            let rows = if first + ROWS <= n_out { ROWS } else { 1 };
+            let b = Block {
+                first,
+                start,
+                fresh,
+                n,
+            };
+            match (rows, lanes / v, lanes) {
+                (ROWS, 2, _) => b.vectors::<ROWS, 2, S, T>(simd, out, &at, &weight, &row),
+                (1, 2, _) => b.vectors::<1, 2, S, T>(simd, out, &at, &weight, &row),
+                (ROWS, 1, _) if lanes == v => {
+                    b.vectors::<ROWS, 1, S, T>(simd, out, &at, &weight, &row)
+                }
+                (1, 1, _) if lanes == v => b.vectors::<1, 1, S, T>(simd, out, &at, &weight, &row),
+                (ROWS, _, _) => b.element::<ROWS, T>(out, &at, &weight, &row),
+                _ => b.element::<1, T>(out, &at, &weight, &row),
+            }
+            first += rows;
         }
+        start += lanes;
     }
 }
 
-/// `weighted_sums` for the output rows `first..first + R`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn block<'r, const R: usize, T: Float + 'r>(
-    out: &mut [T],
+/// One block of `weighted_sums`: output rows from `first`, lanes from `start`.
+#[derive(Clone, Copy)]
+struct Block {
     first: usize,
-    at: &impl Fn(usize) -> usize,
-    width: usize,
+    start: usize,
     fresh: bool,
     n: usize,
-    weight: &impl Fn(usize, usize) -> T,
-    row: &impl Fn(usize) -> &'r [T],
-) {
-    let mut start = 0;
-    while start < width {
-        let lanes = LANES.min(width - start);
-        let mut acc = [[T::ZERO; LANES]; R];
-        if lanes == LANES {
-            for s in 0..n {
-                let x: &[T; LANES] = row(s)[start..start + LANES].try_into().unwrap();
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let w = weight(first + r, s);
-                    for l in 0..LANES {
-                        acc_r[l] += w * x[l];
-                    }
-                }
-            }
-        } else {
-            for s in 0..n {
-                let x = &row(s)[start..start + lanes];
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let w = weight(first + r, s);
-                    for (a, &x_l) in acc_r.iter_mut().zip(x) {
-                        *a += w * x_l;
-                    }
+}
+
+impl Block {
+    /// R output rows × W vectors of lanes, the accumulators explicit vectors (so they stay
+    /// in registers whatever the compiler's vectoriser decides).
+    #[inline(always)]
+    fn vectors<'r, const R: usize, const W: usize, S: Simd, T: Float + 'r>(
+        self,
+        simd: S,
+        out: &mut [T],
+        at: &impl Fn(usize) -> usize,
+        weight: &impl Fn(usize, usize) -> T,
+        row: &impl Fn(usize) -> &'r [T],
+    ) {
+        let Block {
+            first,
+            start,
+            fresh,
+            n,
+        } = self;
+        let v = T::vcount::<S>();
+        let mut acc = [[T::vsplat(simd, T::ZERO); W]; R];
+        for s in 0..n {
+            let x = &row(s)[start..start + W * v];
+            let xs: [T::V<S>; W] = std::array::from_fn(|k| T::vload::<S>(&x[k * v..]));
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let w = T::vsplat(simd, weight(first + r, s));
+                for k in 0..W {
+                    acc_r[k] = T::vadd(simd, acc_r[k], T::vmul(simd, w, xs[k]));
                 }
             }
         }
         for (r, acc_r) in acc.iter().enumerate() {
-            let o = at(first + r) + start;
-            let dst = &mut out[o..o + lanes];
-            if fresh {
-                dst.copy_from_slice(&acc_r[..lanes]);
-            } else {
-                dst.iter_mut().zip(acc_r).for_each(|(d, &a)| *d += a);
+            let o = &mut out[at(first + r) + start..];
+            for (k, &a) in acc_r.iter().enumerate() {
+                let o = &mut o[k * v..];
+                let a = if fresh {
+                    a
+                } else {
+                    T::vadd(simd, T::vload::<S>(o), a)
+                };
+                T::vstore::<S>(o, a);
             }
         }
-        start += lanes;
+    }
+
+    /// R output rows × the one lane `start`.
+    #[inline(always)]
+    fn element<'r, const R: usize, T: Float + 'r>(
+        self,
+        out: &mut [T],
+        at: &impl Fn(usize) -> usize,
+        weight: &impl Fn(usize, usize) -> T,
+        row: &impl Fn(usize) -> &'r [T],
+    ) {
+        let Block {
+            first,
+            start,
+            fresh,
+            n,
+        } = self;
+        let mut acc = [T::ZERO; R];
+        for s in 0..n {
+            let x = row(s)[start];
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                *acc_r += weight(first + r, s) * x;
+            }
+        }
+        for (r, &a) in acc.iter().enumerate() {
+            let o = &mut out[at(first + r) + start];
+            *o = if fresh { a } else { *o + a };
+        }
     }
 }
 
