@@ -1,4 +1,4 @@
-//! DQN / Double DQN: the update rule on constructed cases (learning: tests/learning.rs).
+//! DQN / Double DQN: the update rule on constructed cases (learning: tests/learning/classic.rs).
 
 mod common;
 

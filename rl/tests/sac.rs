@@ -1,4 +1,4 @@
-//! SAC: update structure on constructed cases (learning: tests/learning.rs).
+//! SAC: update structure on constructed cases (learning: tests/learning/classic.rs).
 
 mod common;
 

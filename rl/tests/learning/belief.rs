@@ -4,37 +4,12 @@
 //! they reached are in docs/learning.md.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
+use super::{delayrl, final_eval, scratch};
+
 use rl::replay::Replay;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("belief_{name}"));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn delayrl(cwd: &Path, args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn final_eval(dir: &Path) -> f64 {
-    let text = fs::read_to_string(dir.join("summary.json")).unwrap();
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["final_eval_mean"].as_f64().unwrap()
-}
 
 /// The small belief shape of the CPU tests (the paper's is 10 blocks × 256 wide).
 const SMALL_BELIEF: &str = "[belief]
@@ -67,7 +42,7 @@ eval_every = 500
 /// on the 232-step delayed episodes. The test asserts DFBT-SAC ≥ A-SAC + 100 and ≥ −1,000.
 #[test]
 fn dfbt_sac_beats_a_sac_at_delay_32_and_direct_forecasts_beat_recursive_ones() {
-    let dir = scratch("dfbt");
+    let dir = scratch("belief_dfbt");
     let p = |name: &str| dir.join(name).display().to_string();
     delayrl(
         &dir,
@@ -313,7 +288,7 @@ fn vdpo_learns_delayed_pendulum_at_delay_5_and_clones_its_reference() {
 
     let mut rng = <rand::rngs::Xoshiro256PlusPlus as rand::SeedableRng>::seed_from_u64(7);
     let mut replay = Replay::new(t.replay().config().clone());
-    let tmp = scratch("vdpo_replay").join("replay.bin");
+    let tmp = scratch("belief_vdpo_replay").join("replay.bin");
     t.replay().save(&tmp).unwrap();
     replay.restore(&tmp).unwrap();
     let batch = replay.sample(256, &mut rng);
@@ -339,7 +314,7 @@ fn vdpo_learns_delayed_pendulum_at_delay_5_and_clones_its_reference() {
 /// refuses: no masked start, an action delay.
 #[test]
 fn vdpo_runs_from_the_command_line_and_refuses_what_it_cannot_read() {
-    let dir = scratch("vdpo_cli");
+    let dir = scratch("belief_vdpo_cli");
     let out = dir.join("run").display().to_string();
     delayrl(
         &dir,
@@ -386,7 +361,7 @@ fn vdpo_runs_from_the_command_line_and_refuses_what_it_cannot_read() {
 /// update at that length, through the command line; the returns only have to be finite).
 #[test]
 fn belief_methods_run_at_delay_128_and_under_iid_staleness() {
-    let dir = scratch("delay128");
+    let dir = scratch("belief_delay128");
     let p = |name: &str| dir.join(name).display().to_string();
     delayrl(
         &dir,

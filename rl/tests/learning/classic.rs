@@ -1,4 +1,4 @@
-//! Learning tests: the presets of `delayrl train`, seeded, asserting on each run's own
+//! Learning tests of DQN, Double DQN and SAC: the presets of `delayrl train`, seeded, asserting on each run's own
 //! summary.json. The seeds tried and their results are in each test's comment; rerun them
 //! with `delayrl train --algo A --env E --seed S --out DIR`.
 

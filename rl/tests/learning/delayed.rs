@@ -4,36 +4,10 @@
 //! `delayrl train --algo A --env E --seed S --out DIR`.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("delayed_{name}"));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn delayrl(cwd: &Path, args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn final_eval(dir: &Path) -> f64 {
-    let text = fs::read_to_string(dir.join("summary.json"))
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["final_eval_mean"].as_f64().unwrap()
-}
+use super::{delayrl, final_eval, scratch};
 
 fn train(dir: &Path, algo: &str, env: &str, steps: u64, seed: u64) -> f64 {
     let out = dir.join(format!("{algo}_s{seed}"));
@@ -66,7 +40,7 @@ fn train(dir: &Path, algo: &str, env: &str, steps: u64, seed: u64) -> f64 {
 /// random, ≥ −1,000; the delay-free SAC (seed 1) ≥ −250.
 #[test]
 fn the_default_job_shows_what_a_delay_does_and_bpql_and_ad_sac_beat_a_sac_over_3_seeds() {
-    let cwd = scratch("default_job");
+    let cwd = scratch("delayed_default_job");
     let stdout = delayrl(&cwd, &[]);
     let out = cwd.join("delayrl-runs/default");
     assert!(stdout.contains("A-SAC, Δ = 10"), "{stdout}");
@@ -129,7 +103,7 @@ fn the_default_job_shows_what_a_delay_does_and_bpql_and_ad_sac_beat_a_sac_over_3
 /// Threshold: ≥ −600 each.
 #[test]
 fn dcac_and_dida_learn_delayed_pendulum_at_delay_5() {
-    let dir = scratch("pendulum5");
+    let dir = scratch("delayed_pendulum5");
     let dcac = train(&dir, "dcac", "pendulum:delay=5", 30_000, 1);
     let dida = train(&dir, "dida", "pendulum:delay=5", 10_000, 1);
     assert!(dcac >= -600.0, "DC/AC {dcac}");
@@ -144,7 +118,7 @@ fn dcac_and_dida_learn_delayed_pendulum_at_delay_5() {
 /// Threshold: both ≥ −200.
 #[test]
 fn a_dqn_and_ad_dqn_learn_acrobot_at_delay_5() {
-    let dir = scratch("acrobot5");
+    let dir = scratch("delayed_acrobot5");
     for algo in ["a-dqn", "ad-dqn"] {
         train(&dir, algo, "acrobot:delay=5", 500_000, 1);
         let v = mean_eval(&dir.join(format!("{algo}_s1")), 410_000, 500_000, 10);
@@ -168,7 +142,7 @@ fn a_dqn_and_ad_dqn_learn_acrobot_at_delay_5() {
 /// Threshold: at 200k AD-DQN ≥ −400 and ≥ A-DQN + 100; at 500k AD-DQN ≥ −350 and ≥ A-DQN + 100.
 #[test]
 fn ad_dqn_beats_a_dqn_on_acrobot_at_delay_25_at_200k_and_500k() {
-    let dir = scratch("acrobot25");
+    let dir = scratch("delayed_acrobot25");
     let runs = ["a-dqn", "ad-dqn"].map(|algo| {
         train(&dir, algo, "acrobot:delay=25", 500_000, 1);
         let run = dir.join(format!("{algo}_s1"));
