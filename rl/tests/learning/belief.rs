@@ -34,14 +34,22 @@ eval_every = 500
 /// 2. the direct transformer and the recursive model, 1,500 steps each on the same windows:
 ///    the transformer's held-out error falls as it trains and ends below constant velocity,
 ///    zero-order hold and the recursive model (direct beats recursive);
-/// 3. DFBT-SAC on the frozen transformer beats A-SAC at the same 30k-step budget.
+/// 3. DFBT-SAC on the frozen transformer beats A-SAC at the same 30k-step budget;
+/// 4. under U(1, 32) staleness (`stochastic=iid`: each observation 1–32 steps old) the same
+///    belief forecasts from the fresher observations, and DFBT-SAC does better than at a
+///    constant Δ = 32. A-SAC acts on the Δ-old augmented state whatever the staleness: its
+///    U(1, 32) run is bit-identical to its constant one (checked on seed 3), so its constant
+///    run is the baseline of both.
 ///
 /// Seeds 1–3 (start=masked, 30k steps; the belief of a 15k-step expert, 2,000 steps):
 /// DFBT-SAC −866, −855, −784; A-SAC −1080, −1062, −967; D-SAC (seed 1) −1248. As here
-/// (12k-step expert, 1,500 belief steps), seed 1: DFBT-SAC −843, A-SAC −1080. Random ≈ −1,400
-/// on the 232-step delayed episodes. The test asserts DFBT-SAC ≥ A-SAC + 100 and ≥ −1,000.
+/// (12k-step expert, 1,500 belief steps; the RL seed varied, the belief's fixed): DFBT-SAC
+/// −843 (seed 1), −840, −828 (seeds 3, 4); under U(1, 32) −645, −693, −599, −670 (seeds 1–4);
+/// A-SAC −1080, −1062, −967 (seeds 1–3). Random ≈ −1,400 on the 232-step delayed episodes.
+/// The test asserts, on seed 1, DFBT-SAC ≥ A-SAC + 100 and ≥ −1,000; under staleness
+/// DFBT-SAC ≥ A-SAC + 200 and ≥ its constant-delay run + 50.
 #[test]
-fn dfbt_sac_beats_a_sac_at_delay_32_and_direct_forecasts_beat_recursive_ones() {
+fn dfbt_sac_beats_a_sac_at_delay_32_constant_and_stale_and_direct_beats_recursive() {
     let dir = scratch("belief_dfbt");
     let p = |name: &str| dir.join(name).display().to_string();
     delayrl(
@@ -167,51 +175,40 @@ fn dfbt_sac_beats_a_sac_at_delay_32_and_direct_forecasts_beat_recursive_ones() {
     )
     .unwrap();
     let env = "pendulum:delay=32,start=masked";
-    // the two runs side by side (one core each)
+    // U(1, 32) staleness: each step's observation is 1 to 32 steps old, drawn iid
+    let stale = "pendulum:delay=32,start=masked,stochastic=iid";
+    let cfg = p("dfbt.toml");
+    let runs = [
+        ("a_sac", "a-sac", env, None),
+        ("dfbt_sac", "dfbt-sac", env, Some(cfg.as_str())),
+        ("dfbt_sac_iid", "dfbt-sac", stale, Some(cfg.as_str())),
+    ];
+    // the three runs side by side
     std::thread::scope(|s| {
-        let a = s.spawn(|| {
-            delayrl(
-                &dir,
-                &[
-                    "train",
-                    "--algo",
-                    "a-sac",
-                    "--env",
-                    env,
-                    "--seed",
-                    "1",
-                    "--quiet",
-                    "--out",
-                    &p("a_sac"),
-                ],
-            )
-        });
-        delayrl(
-            &dir,
-            &[
-                "train",
-                "--algo",
-                "dfbt-sac",
-                "--env",
-                env,
-                "--config",
-                &p("dfbt.toml"),
-                "--seed",
-                "1",
-                "--quiet",
-                "--out",
-                &p("dfbt_sac"),
-            ],
-        );
-        a.join().unwrap();
+        for (out, algo, env, config) in runs {
+            let (dir, out) = (&dir, p(out));
+            s.spawn(move || {
+                let mut args = vec!["train", "--algo", algo, "--env", env];
+                args.extend(config.map(|c| ["--config", c]).into_iter().flatten());
+                args.extend(["--seed", "1", "--quiet", "--out", &out]);
+                delayrl(dir, &args)
+            });
+        }
     });
-    let (dfbt, a_sac) = (
-        final_eval(&dir.join("dfbt_sac")),
-        final_eval(&dir.join("a_sac")),
+    let [a_sac, dfbt, dfbt_iid] =
+        ["a_sac", "dfbt_sac", "dfbt_sac_iid"].map(|r| final_eval(&dir.join(r)));
+    let report = format!(
+        "at Δ = 32, 30k steps: DFBT-SAC {dfbt:.0}, A-SAC {a_sac:.0}; \
+         under U(1, 32) staleness DFBT-SAC {dfbt_iid:.0}"
     );
-    let report = format!("DFBT-SAC {dfbt:.0}, A-SAC {a_sac:.0} at Δ = 32, 30k steps");
     eprintln!("{report}");
     assert!(dfbt >= -1000.0 && dfbt >= a_sac + 100.0, "{report}");
+    // the same belief under staleness: the forecast starts from the freshest observation
+    // (the view's mask says how many of the Δ steps are unseen), so fresher states help it
+    assert!(
+        dfbt_iid >= a_sac + 200.0 && dfbt_iid >= dfbt + 50.0,
+        "{report}"
+    );
 }
 
 /// The delayed policy's mean action at every valid position of `batch` against the
