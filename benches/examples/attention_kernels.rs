@@ -1,6 +1,8 @@
 //! The fused attention's four product kernels alone, at the belief transformers' shapes,
 //! each beside the same products through faer (one GEMM per sequence and head), interleaved:
 //! `attention_kernels [batch tq dh heads repeats]` (default 256 32 256 1 20). Prints GFLOP/s.
+//! With `ONLY=row_dots|weighted_rows|weighted_rows_transposed` it runs that kernel `repeats`
+//! times and nothing else (for a profiler).
 use autograd::kernels::attention::{
     AttentionDims, row_dots, weighted_rows, weighted_rows_transposed,
 };

@@ -319,12 +319,13 @@ fn weighted_sums<'r, S: Simd, T: Float + 'r>(
     let v = T::vcount::<S>();
     let mut start = 0;
     while start < width {
-        let lanes = if start + 2 * v <= width {
-            2 * v
+        // two vectors of lanes, one, or (under AVX2, a tail shorter than a vector) one lane
+        let vectors = if start + 2 * v <= width {
+            2
         } else if start + v <= width {
-            v
-        } else {
             1
+        } else {
+            0
         };
         let mut first = 0;
         while first < n_out {
@@ -335,19 +336,17 @@ fn weighted_sums<'r, S: Simd, T: Float + 'r>(
                 fresh,
                 n,
             };
-            match (rows, lanes / v, lanes) {
-                (ROWS, 2, _) => b.vectors::<ROWS, 2, S, T>(simd, out, &at, &weight, &row),
-                (1, 2, _) => b.vectors::<1, 2, S, T>(simd, out, &at, &weight, &row),
-                (ROWS, 1, _) if lanes == v => {
-                    b.vectors::<ROWS, 1, S, T>(simd, out, &at, &weight, &row)
-                }
-                (1, 1, _) if lanes == v => b.vectors::<1, 1, S, T>(simd, out, &at, &weight, &row),
-                (ROWS, _, _) => b.element::<ROWS, T>(out, &at, &weight, &row),
+            match (rows, vectors) {
+                (ROWS, 2) => b.vectors::<ROWS, 2, S, T>(simd, out, &at, &weight, &row),
+                (_, 2) => b.vectors::<1, 2, S, T>(simd, out, &at, &weight, &row),
+                (ROWS, 1) => b.vectors::<ROWS, 1, S, T>(simd, out, &at, &weight, &row),
+                (_, 1) => b.vectors::<1, 1, S, T>(simd, out, &at, &weight, &row),
+                (ROWS, _) => b.element::<ROWS, T>(out, &at, &weight, &row),
                 _ => b.element::<1, T>(out, &at, &weight, &row),
             }
             first += rows;
         }
-        start += lanes;
+        start += if vectors == 0 { 1 } else { vectors * v };
     }
 }
 

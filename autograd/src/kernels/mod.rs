@@ -63,12 +63,7 @@ impl<K: SimdKernel> WithSimd for SimdDispatch<K> {
 
 /// Runs `kernel` on the best instruction set available, handing it that set.
 pub(crate) fn dispatch_simd(kernel: impl SimdKernel) {
-    let arch = if BASELINE_ONLY.get() {
-        Arch::Scalar
-    } else {
-        Arch::new()
-    };
-    arch.dispatch(SimdDispatch(kernel));
+    arch().dispatch(SimdDispatch(kernel));
 }
 
 /// The vector operations of the explicit-vector kernels for one element type: a `pulp`
@@ -142,10 +137,15 @@ impl_lanes!(
 
 /// Runs `kernel` on the best instruction set available.
 pub(crate) fn dispatch(kernel: impl Kernel) {
-    let arch = if BASELINE_ONLY.get() {
+    arch().dispatch(Dispatch(kernel));
+}
+
+/// The instruction set kernels run on: the best available, or baseline x86-64 inside
+/// [`with_baseline_kernels`].
+fn arch() -> Arch {
+    if BASELINE_ONLY.get() {
         Arch::Scalar
     } else {
         Arch::new()
-    };
-    arch.dispatch(Dispatch(kernel));
+    }
 }
