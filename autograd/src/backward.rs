@@ -7,7 +7,8 @@ use crate::graph::{
     BinaryOp, LeafKind, Node, Op, ReduceOp, UnaryOp, aux_slice, value_data, value_shape,
 };
 use crate::kernels::attention::{
-    AttentionDims, row_dots, softmax_rows_backward, weighted_rows, weighted_rows_transposed,
+    AttentionDims, KeySpans, row_dots, softmax_rows_backward, weighted_rows,
+    weighted_rows_transposed,
 };
 use crate::kernels::axis::for_each_lane;
 use crate::kernels::broadcast::{Side, binary_backward};
@@ -669,6 +670,7 @@ fn backward_node<T: Float>(
             k,
             v,
             probs,
+            mask,
             heads,
             scale,
         } => {
@@ -684,24 +686,26 @@ fn backward_node<T: Float>(
                 dh: sq.dim(2) / heads as usize,
             };
             let p = data(probs);
+            // P and dS are zero where the mask hides a key: the products skip those entries
+            let spans = KeySpans::new(dims, mask.map(data));
             if need(q) || need(k) {
                 // scale is folded into dS once, so dQ and dK are plain weighted sums
                 let mut ds = pool::take_for_overwrite(dims.head_matrices_len());
-                row_dots(dims, g, data(v), &mut ds);
-                softmax_rows_backward(dims, p, &mut ds, scale);
+                row_dots(dims, &spans, g, data(v), &mut ds);
+                softmax_rows_backward(dims, &spans, p, &mut ds, scale);
                 if need(q) {
                     let (dst, fresh) = store.slot(q, sq);
-                    weighted_rows(dims, &ds, data(k), dst, fresh);
+                    weighted_rows(dims, &spans, &ds, data(k), dst, fresh);
                 }
                 if need(k) {
                     let (dst, fresh) = store.slot(k, sk);
-                    weighted_rows_transposed(dims, &ds, data(q), dst, fresh);
+                    weighted_rows_transposed(dims, &spans, &ds, data(q), dst, fresh);
                 }
                 pool::give_back(ds);
             }
             if need(v) {
                 let (dst, fresh) = store.slot(v, shape(v));
-                weighted_rows_transposed(dims, p, g, dst, fresh);
+                weighted_rows_transposed(dims, &spans, p, g, dst, fresh);
             }
         }
     }

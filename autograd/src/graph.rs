@@ -184,12 +184,14 @@ pub(crate) enum Op<T> {
         target: Var,
         delta: T,
     },
-    /// fused multi-head attention; `probs` is its saved softmax `[B, H, Tq, Tk]`, a constant
+    /// fused multi-head attention; `probs` is its saved softmax `[B, H, Tq, Tk]`, a constant,
+    /// and `mask` its additive mask (a constant; the backward pass skips what it hides)
     Attention {
         q: Var,
         k: Var,
         v: Var,
         probs: Var,
+        mask: Option<Var>,
         heads: u32,
         scale: T,
     },

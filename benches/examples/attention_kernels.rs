@@ -4,7 +4,7 @@
 //! With `ONLY=row_dots|weighted_rows|weighted_rows_transposed` it runs that kernel `repeats`
 //! times and nothing else (for a profiler).
 use autograd::kernels::attention::{
-    AttentionDims, row_dots, weighted_rows, weighted_rows_transposed,
+    AttentionDims, KeySpans, row_dots, weighted_rows, weighted_rows_transposed,
 };
 use autograd::kernels::matmul::{MatOperand, gemm};
 
@@ -20,6 +20,8 @@ fn main() {
         dh,
     };
     let width = heads * dh;
+    // whole spans (no mask): the kernels' rate on full products, comparable with faer's
+    let spans = KeySpans::default();
     let tok: Vec<f32> = (0..batch * t * width)
         .map(|i| ((i % 13) as f32 - 6.0) * 0.01)
         .collect();
@@ -40,17 +42,17 @@ fn main() {
     if let Some(k) = only.as_deref() {
         for _ in 0..repeats {
             match k {
-                "row_dots" => row_dots(dims, &tok, &tok, &mut scores),
-                "weighted_rows" => weighted_rows(dims, &w, &tok, &mut out, true),
-                _ => weighted_rows_transposed(dims, &w, &tok, &mut out, true),
+                "row_dots" => row_dots(dims, &spans, &tok, &tok, &mut scores),
+                "weighted_rows" => weighted_rows(dims, &spans, &w, &tok, &mut out, true),
+                _ => weighted_rows_transposed(dims, &spans, &w, &tok, &mut out, true),
             }
         }
         return;
     }
     for _ in 0..repeats {
-        let a = time(&mut || row_dots(dims, &tok, &tok, &mut scores));
-        let b = time(&mut || weighted_rows(dims, &w, &tok, &mut out, true));
-        let c = time(&mut || weighted_rows_transposed(dims, &w, &tok, &mut out, true));
+        let a = time(&mut || row_dots(dims, &spans, &tok, &tok, &mut scores));
+        let b = time(&mut || weighted_rows(dims, &spans, &w, &tok, &mut out, true));
+        let c = time(&mut || weighted_rows_transposed(dims, &spans, &w, &tok, &mut out, true));
         // faer: Q·Kᵀ per sequence and head on contiguous head copies (the copies not timed)
         let d = time(&mut || {
             for _ in 0..batch * heads {

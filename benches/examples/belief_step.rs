@@ -59,12 +59,33 @@ fn main() {
     for _ in 0..2 {
         step();
     }
-    // `belief_step SHAPE N steps`: N training steps and nothing else (for a profiler)
-    if std::env::args().nth(3).as_deref() == Some("steps") {
-        for _ in 0..repeats {
-            step();
+    // `belief_step SHAPE N steps`: N training steps and nothing else (for a profiler);
+    // `belief_step SHAPE N bits`: then a hash of every weight's bits (to check that a change
+    // to the kernels leaves training bit-identical)
+    match std::env::args().nth(3).as_deref() {
+        Some("steps") => {
+            for _ in 0..repeats {
+                step();
+            }
+            return;
         }
-        return;
+        Some("bits") => {
+            for _ in 0..repeats {
+                step();
+            }
+            let mut hash = 0xcbf2_9ce4_8422_2325u64; // FNV-1a over the weights' bits
+            model.visit(&mut |p| {
+                for x in p.value.data() {
+                    hash = (hash ^ u64::from(x.to_bits())).wrapping_mul(0x0100_0000_01b3);
+                }
+            });
+            println!(
+                "{{\"shape\": \"{shape}\", \"steps\": {}, \"weights_fnv\": \"{hash:016x}\"}}",
+                repeats + 2
+            );
+            return;
+        }
+        _ => {}
     }
     // the step's matmul floor: every product its tape ran through faer (recorded), plus the
     // attention's per-(sequence, head) products, which our fused kernel computes in direct
@@ -133,6 +154,7 @@ fn main() {
             "attention_faer_us": stats(attn),
             // what the buffer pool holds after the steps: about what one step's tape frees
             "pool_retained_mb": autograd::pool::retained_bytes::<f32>() as f64 / 1e6,
+            "pool_bound_mb": autograd::pool::bound_bytes::<f32>() as f64 / 1e6,
             "train_over_dense_floor": stats(over_dense),
             "train_over_dense_plus_attention": stats(over_all),
         })

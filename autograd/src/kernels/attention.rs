@@ -16,6 +16,13 @@
 //! AVX2 and the baseline build of a loop (chosen at run time by `pulp`) round identically:
 //! results are the same bit for bit on every machine path (a gradient-check test runs both
 //! builds through `with_baseline_kernels` and compares them).
+//!
+//! A mask's −inf entries make exact zeros of the softmax, so the products skip them:
+//! [`KeySpans`] bounds, per query, the keys its mask row leaves finite (for a causal mask,
+//! keys 0..=i), and every kernel only visits entries inside a block's spans, which halves
+//! the work of causal attention. This changes no bit: a skipped term is an exact zero added
+//! to a sum that starts at +0 (in round-to-nearest such a sum is never −0, so adding ±0
+//! leaves it unchanged), and the entries never visited are written as zeros.
 
 use super::{Kernel, SimdKernel, dispatch, dispatch_simd};
 use crate::Float;
@@ -54,11 +61,114 @@ impl AttentionDims {
     }
 }
 
+/// For every query, the keys its mask leaves visible, as a range `[lo, hi)` outside of which
+/// the mask is −inf (so its probabilities are exact zeros); and for every key, the range of
+/// queries whose spans contain it (the sums of the transposed products). Without a mask every
+/// span is whole. Spans are kept per mask row: `Tq` of them for a shared `[Tq, Tk]` mask,
+/// `B·H·Tq` for a per-head one.
+#[derive(Clone, Debug, Default)]
+pub struct KeySpans {
+    /// `[lo, hi)` of keys per mask row; empty without a mask
+    rows: Vec<[u32; 2]>,
+    /// `[lo, hi)` of queries per mask column (key)
+    cols: Vec<[u32; 2]>,
+    per_head: bool,
+}
+
+impl KeySpans {
+    /// The spans of an additive mask (`[Tq, Tk]` shared or `[B·H, Tq, Tk]`), or whole spans.
+    pub fn new<T: Float>(dims: AttentionDims, mask: Option<&[T]>) -> Self {
+        let Some(mask) = mask else {
+            return KeySpans::default();
+        };
+        let AttentionDims { tq, tk, .. } = dims;
+        let per_head = mask.len() != tq * tk;
+        assert!(
+            mask.len() == tq * tk || mask.len() == dims.head_matrices_len(),
+            "KeySpans: mask of {} entries for {dims:?}",
+            mask.len()
+        );
+        let visible = |m: &T| *m != T::NEG_INFINITY;
+        let rows: Vec<[u32; 2]> = mask
+            .chunks_exact(tk)
+            .map(|row| match row.iter().position(visible) {
+                None => [0, 0],
+                Some(lo) => {
+                    let hi = tk - row.iter().rev().position(visible).unwrap_or(0);
+                    [lo as u32, hi as u32]
+                }
+            })
+            .collect();
+        // a key's queries: the first and last rows whose span holds it (Σ span lengths)
+        let mut cols = vec![[u32::MAX, 0]; rows.len() / tq * tk];
+        for (set, spans) in rows.chunks_exact(tq).enumerate() {
+            let cols = &mut cols[set * tk..][..tk];
+            for (i, &[lo, hi]) in spans.iter().enumerate() {
+                for c in &mut cols[lo as usize..hi as usize] {
+                    c[0] = c[0].min(i as u32);
+                    c[1] = i as u32 + 1;
+                }
+            }
+        }
+        cols.iter_mut()
+            .filter(|c| c[0] == u32::MAX)
+            .for_each(|c| *c = [0, 0]);
+        KeySpans {
+            rows,
+            cols,
+            per_head,
+        }
+    }
+    /// Row `r` of a `[B·H·Tq, Tk]` matrix (every head's rows in order): its keys.
+    fn row(&self, dims: AttentionDims, r: usize) -> (usize, usize) {
+        if self.rows.is_empty() {
+            return (0, dims.tk);
+        }
+        let [lo, hi] = self.rows[if self.per_head { r } else { r % dims.tq }];
+        (lo as usize, hi as usize)
+    }
+    /// For queries `first..first + n` of head (b, h), the keys any of them sees, as one
+    /// range; with `transposed`, for keys `first..first + n`, the queries that see any of them.
+    fn block(
+        &self,
+        dims: AttentionDims,
+        (b, h): (usize, usize),
+        first: usize,
+        n: usize,
+        transposed: bool,
+    ) -> (usize, usize) {
+        let set = if self.per_head { b * dims.heads + h } else { 0 };
+        let (spans, per_set, whole) = if transposed {
+            (&self.cols, dims.tk, dims.tq)
+        } else {
+            (&self.rows, dims.tq, dims.tk)
+        };
+        Self::union(spans, set * per_set + first, n, whole)
+    }
+    fn union(spans: &[[u32; 2]], at: usize, n: usize, whole: usize) -> (usize, usize) {
+        if spans.is_empty() {
+            return (0, whole);
+        }
+        let (mut lo, mut hi) = (u32::MAX, 0);
+        for &[l, h] in spans[at..at + n].iter().filter(|s| s[0] < s[1]) {
+            lo = lo.min(l);
+            hi = hi.max(h);
+        }
+        if lo >= hi {
+            (0, 0)
+        } else {
+            (lo as usize, hi as usize)
+        }
+    }
+}
+
 /// `out[b,h,i,j] = Σ_e a[b,i,h,e] · c[b,j,h,e]`: Q Kᵀ (scores) and dC Vᵀ (dP), per head.
-/// `a` is `[B, Tq, H·dh]`, `c` is `[B, Tk, H·dh]`, `out` is `[B, H, Tq, Tk]`.
-pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) {
+/// `a` is `[B, Tq, H·dh]`, `c` is `[B, Tk, H·dh]`, `out` is `[B, H, Tq, Tk]`. Only entries
+/// inside the spans are sure to be written (the softmax kernels read nothing else).
+pub fn row_dots<T: Float>(dims: AttentionDims, spans: &KeySpans, a: &[T], c: &[T], out: &mut [T]) {
     struct RowDots<'s, T> {
         dims: AttentionDims,
+        spans: &'s KeySpans,
         a: &'s [T],
         c: &'s [T],
         out: &'s mut [T],
@@ -66,7 +176,13 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
     impl<T: Float> SimdKernel for RowDots<'_, T> {
         #[inline(always)]
         fn run<S: Simd>(self, simd: S) {
-            let RowDots { dims, a, c, out } = self;
+            let RowDots {
+                dims,
+                spans,
+                a,
+                c,
+                out,
+            } = self;
             let AttentionDims { tq, tk, dh, .. } = dims;
             // c of one head, transposed to [dh, Tk] so the inner loop runs along j
             let mut ct = vec![T::ZERO; dh * tk];
@@ -85,8 +201,9 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
                         tq,
                         |i| dims.head_row(b, h, i),
                         tk,
+                        |first, n| spans.block(dims, (b, h), first, n, false),
                         true,
-                        dh,
+                        |_, _| (0, dh),
                         |i, e| a[a_at(i) + e],
                         |e| &ct[e * tk..][..tk],
                     );
@@ -95,15 +212,29 @@ pub fn row_dots<T: Float>(dims: AttentionDims, a: &[T], c: &[T], out: &mut [T]) 
         }
     }
     check_lengths(dims, a.len(), c.len(), out.len());
-    dispatch_simd(RowDots { dims, a, c, out });
+    dispatch_simd(RowDots {
+        dims,
+        spans,
+        a,
+        c,
+        out,
+    });
 }
 
 /// In place on `[B, H, Tq, Tk]` scores: `p = softmax_rows(scale·s + mask)`, where `mask` is
 /// additive, `[Tq, Tk]` (shared) or `[B·H, Tq, Tk]`. A row whose every entry is −inf gets
-/// zeros (the convention of `Graph::softmax`).
-pub fn softmax_rows<T: Float>(dims: AttentionDims, scores: &mut [T], scale: T, mask: Option<&[T]>) {
+/// zeros (the convention of `Graph::softmax`). Reads each row inside its span only (`spans`
+/// must be the mask's) and writes zeros outside it.
+pub fn softmax_rows<T: Float>(
+    dims: AttentionDims,
+    spans: &KeySpans,
+    scores: &mut [T],
+    scale: T,
+    mask: Option<&[T]>,
+) {
     struct SoftmaxRows<'s, T> {
-        tk: usize,
+        dims: AttentionDims,
+        spans: &'s KeySpans,
         scores: &'s mut [T],
         scale: T,
         mask: Option<&'s [T]>,
@@ -112,15 +243,22 @@ pub fn softmax_rows<T: Float>(dims: AttentionDims, scores: &mut [T], scale: T, m
         #[inline(always)]
         fn run(self) {
             let SoftmaxRows {
-                tk,
+                dims,
+                spans,
                 scores,
                 scale,
                 mask,
             } = self;
+            let tk = dims.tk;
             for (r, row) in scores.chunks_exact_mut(tk).enumerate() {
+                // outside the span every probability is an exact zero
+                let (lo, hi) = spans.row(dims, r);
+                row[..lo].fill(T::ZERO);
+                row[hi..].fill(T::ZERO);
+                let row = &mut row[lo..hi];
                 match mask {
                     Some(m) => {
-                        let m = &m[(r * tk) % m.len()..][..tk];
+                        let m = &m[(r * tk) % m.len() + lo..][..hi - lo];
                         for (s, &add) in row.iter_mut().zip(m) {
                             *s = *s * scale + add;
                         }
@@ -150,9 +288,9 @@ pub fn softmax_rows<T: Float>(dims: AttentionDims, scores: &mut [T], scale: T, m
             m.len()
         );
     }
-    let tk = dims.tk;
     dispatch(SoftmaxRows {
-        tk,
+        dims,
+        spans,
         scores,
         scale,
         mask,
@@ -160,10 +298,18 @@ pub fn softmax_rows<T: Float>(dims: AttentionDims, scores: &mut [T], scale: T, m
 }
 
 /// In place on `[B, H, Tq, Tk]`: `dp ← scale · p ⊙ (dp − Σ_j p ⊙ dp)`, the gradient of the
-/// scaled scores from that of the probabilities (softmax's Jacobian, then the scale).
-pub fn softmax_rows_backward<T: Float>(dims: AttentionDims, probs: &[T], dp: &mut [T], scale: T) {
+/// scaled scores from that of the probabilities (softmax's Jacobian, then the scale). Reads
+/// `dp` inside the spans only; zeros outside them (where p is 0).
+pub fn softmax_rows_backward<T: Float>(
+    dims: AttentionDims,
+    spans: &KeySpans,
+    probs: &[T],
+    dp: &mut [T],
+    scale: T,
+) {
     struct SoftmaxBackward<'s, T> {
-        tk: usize,
+        dims: AttentionDims,
+        spans: &'s KeySpans,
         probs: &'s [T],
         dp: &'s mut [T],
         scale: T,
@@ -172,12 +318,22 @@ pub fn softmax_rows_backward<T: Float>(dims: AttentionDims, probs: &[T], dp: &mu
         #[inline(always)]
         fn run(self) {
             let SoftmaxBackward {
-                tk,
+                dims,
+                spans,
                 probs,
                 dp,
                 scale,
             } = self;
-            for (p, d) in probs.chunks_exact(tk).zip(dp.chunks_exact_mut(tk)) {
+            let tk = dims.tk;
+            for (r, (p, d)) in probs
+                .chunks_exact(tk)
+                .zip(dp.chunks_exact_mut(tk))
+                .enumerate()
+            {
+                let (lo, hi) = spans.row(dims, r);
+                d[..lo].fill(T::ZERO);
+                d[hi..].fill(T::ZERO);
+                let (p, d) = (&p[lo..hi], &mut d[lo..hi]);
                 let dot = p
                     .iter()
                     .zip(d.iter())
@@ -192,9 +348,9 @@ pub fn softmax_rows_backward<T: Float>(dims: AttentionDims, probs: &[T], dp: &mu
         probs.len() == dims.head_matrices_len() && dp.len() == probs.len(),
         "softmax_rows_backward: lengths"
     );
-    let tk = dims.tk;
     dispatch(SoftmaxBackward {
-        tk,
+        dims,
+        spans,
         probs,
         dp,
         scale,
@@ -203,27 +359,37 @@ pub fn softmax_rows_backward<T: Float>(dims: AttentionDims, probs: &[T], dp: &mu
 
 /// `out[b,i,h,:] (=|+=) Σ_j w[b,h,i,j] · y[b,j,h,:]`: the context P V and dQ = dS K.
 /// `w` is `[B, H, Tq, Tk]`, `y` is `[B, Tk, H·dh]`, `out` is `[B, Tq, H·dh]`; `fresh`
-/// overwrites (stale contents allowed), otherwise the result is added.
-pub fn weighted_rows<T: Float>(dims: AttentionDims, w: &[T], y: &[T], out: &mut [T], fresh: bool) {
-    weighted_head_rows(dims, w, false, y, out, fresh);
+/// overwrites (stale contents allowed), otherwise the result is added. `w` must be zero
+/// outside the spans (a softmax or its gradient).
+pub fn weighted_rows<T: Float>(
+    dims: AttentionDims,
+    spans: &KeySpans,
+    w: &[T],
+    y: &[T],
+    out: &mut [T],
+    fresh: bool,
+) {
+    weighted_head_rows(dims, spans, w, false, y, out, fresh);
 }
 
 /// `out[b,j,h,:] (=|+=) Σ_i w[b,h,i,j] · x[b,i,h,:]`: dV = Pᵀ dC and dK = dSᵀ Q.
 /// `w` is `[B, H, Tq, Tk]`, `x` is `[B, Tq, H·dh]`, `out` is `[B, Tk, H·dh]`.
 pub fn weighted_rows_transposed<T: Float>(
     dims: AttentionDims,
+    spans: &KeySpans,
     w: &[T],
     x: &[T],
     out: &mut [T],
     fresh: bool,
 ) {
-    weighted_head_rows(dims, w, true, x, out, fresh);
+    weighted_head_rows(dims, spans, w, true, x, out, fresh);
 }
 
 /// Both of the above: per head, output row r is a sum over the input rows s weighted by
 /// w[r, s] (or w[s, r] when `transposed`), with Tq and Tk swapping roles.
 fn weighted_head_rows<T: Float>(
     dims: AttentionDims,
+    spans: &KeySpans,
     w: &[T],
     transposed: bool,
     rows: &[T],
@@ -232,6 +398,7 @@ fn weighted_head_rows<T: Float>(
 ) {
     struct WeightedHeadRows<'s, T> {
         dims: AttentionDims,
+        spans: &'s KeySpans,
         w: &'s [T],
         transposed: bool,
         rows: &'s [T],
@@ -243,6 +410,7 @@ fn weighted_head_rows<T: Float>(
         fn run<S: Simd>(self, simd: S) {
             let WeightedHeadRows {
                 dims,
+                spans,
                 w,
                 transposed,
                 rows,
@@ -262,8 +430,9 @@ fn weighted_head_rows<T: Float>(
                         n_out,
                         |r| dims.token(b, r, n_out, h),
                         dh,
+                        |_, _| (0, dh),
                         fresh,
-                        n_in,
+                        |first, n| spans.block(dims, (b, h), first, n, transposed),
                         |r, s| w[w0 + r * r_stride + s * s_stride],
                         |s| &rows[dims.token(b, s, n_in, h)..][..dh],
                     );
@@ -284,6 +453,7 @@ fn weighted_head_rows<T: Float>(
     );
     dispatch_simd(WeightedHeadRows {
         dims,
+        spans,
         w,
         transposed,
         rows,
@@ -297,9 +467,12 @@ fn weighted_head_rows<T: Float>(
 const ROWS: usize = 4;
 
 /// For every output row r < `n_out`: `out[at(r) + l] (=|+=) Σ_s weight(r, s) · row(s)[l]`,
-/// l < `width`, each sum over s in order 0, 1, …, n − 1 from 0 (so the result does not
-/// depend on how rows and lanes are blocked); every `row(s)` has `width` elements. `fresh`
-/// overwrites, otherwise adds. The core of every kernel above.
+/// l < `width`, each sum over s in ascending order from 0 (so the result does not depend on
+/// how rows and lanes are blocked); every `row(s)` has `width` elements. `fresh` overwrites,
+/// otherwise adds. For a block of rows `first..first + n`, `sums(first, n)` bounds the s whose
+/// weights may be nonzero (the others are exact zeros, skipped) and `lanes(first, n)` the
+/// lanes that are needed (a block of lanes outside it is not computed). The core of every
+/// kernel above.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn weighted_sums<'r, S: Simd, T: Float + 'r>(
@@ -308,8 +481,9 @@ fn weighted_sums<'r, S: Simd, T: Float + 'r>(
     n_out: usize,
     at: impl Fn(usize) -> usize,
     width: usize,
+    lanes: impl Fn(usize, usize) -> (usize, usize),
     fresh: bool,
-    n: usize,
+    sums: impl Fn(usize, usize) -> (usize, usize),
     weight: impl Fn(usize, usize) -> T,
     row: impl Fn(usize) -> &'r [T],
 ) {
@@ -327,14 +501,22 @@ fn weighted_sums<'r, S: Simd, T: Float + 'r>(
         } else {
             0
         };
+        let step = if vectors == 0 { 1 } else { vectors * v };
         let mut first = 0;
         while first < n_out {
             let rows = if first + ROWS <= n_out { ROWS } else { 1 };
+            let (lo, hi) = lanes(first, rows);
+            if start >= hi || start + step <= lo {
+                first += rows;
+                continue;
+            }
+            let (s0, s1) = sums(first, rows);
             let b = Block {
                 first,
                 start,
                 fresh,
-                n,
+                s0,
+                s1,
             };
             match (rows, vectors) {
                 (ROWS, 2) => b.vectors::<ROWS, 2, S, T>(simd, out, &at, &weight, &row),
@@ -346,17 +528,19 @@ fn weighted_sums<'r, S: Simd, T: Float + 'r>(
             }
             first += rows;
         }
-        start += if vectors == 0 { 1 } else { vectors * v };
+        start += step;
     }
 }
 
-/// One block of `weighted_sums`: output rows from `first`, lanes from `start`.
+/// One block of `weighted_sums`: output rows from `first`, lanes from `start`, summed over
+/// s in `s0..s1`.
 #[derive(Clone, Copy)]
 struct Block {
     first: usize,
     start: usize,
     fresh: bool,
-    n: usize,
+    s0: usize,
+    s1: usize,
 }
 
 impl Block {
@@ -375,11 +559,12 @@ impl Block {
             first,
             start,
             fresh,
-            n,
+            s0,
+            s1,
         } = self;
         let v = T::vcount::<S>();
         let mut acc = [[T::vsplat(simd, T::ZERO); W]; R];
-        for s in 0..n {
+        for s in s0..s1 {
             let x = &row(s)[start..start + W * v];
             let xs: [T::V<S>; W] = std::array::from_fn(|k| T::vload::<S>(&x[k * v..]));
             for (r, acc_r) in acc.iter_mut().enumerate() {
@@ -416,10 +601,11 @@ impl Block {
             first,
             start,
             fresh,
-            n,
+            s0,
+            s1,
         } = self;
         let mut acc = [T::ZERO; R];
-        for s in 0..n {
+        for s in s0..s1 {
             let x = row(s)[start];
             for (r, acc_r) in acc.iter_mut().enumerate() {
                 *acc_r += weight(first + r, s) * x;

@@ -2,7 +2,7 @@
 //! batched matmuls, scale, mask, softmax and merge-heads (kernels/attention.rs).
 
 use crate::graph::Op;
-use crate::kernels::attention::{AttentionDims, row_dots, softmax_rows, weighted_rows};
+use crate::kernels::attention::{AttentionDims, KeySpans, row_dots, softmax_rows, weighted_rows};
 use crate::{Float, Graph, Shape, Tensor, Var, pool};
 
 impl<'a, T: Float> Graph<'a, T> {
@@ -55,11 +55,13 @@ impl<'a, T: Float> Graph<'a, T> {
                 "attention: the mask is a constant and takes no gradient"
             );
         }
+        // the keys each query can see: the products skip the −inf part of the mask
+        let spans = KeySpans::new(dims, mask.map(|m| self.data(m)));
         let mut probs = pool::take_for_overwrite(dims.head_matrices_len());
-        row_dots(dims, self.data(q), self.data(k), &mut probs);
-        softmax_rows(dims, &mut probs, scale, mask.map(|m| self.data(m)));
+        row_dots(dims, &spans, self.data(q), self.data(k), &mut probs);
+        softmax_rows(dims, &spans, &mut probs, scale, mask.map(|m| self.data(m)));
         let mut ctx = pool::take_for_overwrite(sq.numel());
-        weighted_rows(dims, &probs, self.data(v), &mut ctx, true);
+        weighted_rows(dims, &spans, &probs, self.data(v), &mut ctx, true);
         let probs_shape = Shape::new(&[dims.batch, heads, dims.tq, dims.tk]);
         let probs = self.constant(Tensor::from_vec(probs_shape, probs));
         let op = Op::Attention {
@@ -67,6 +69,7 @@ impl<'a, T: Float> Graph<'a, T> {
             k,
             v,
             probs,
+            mask,
             heads: heads as u32,
             scale,
         };

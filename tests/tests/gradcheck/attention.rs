@@ -190,6 +190,31 @@ fn fused_attention_rejects_a_wrong_mask_shape_by_name() {
     g.attention(x, x, x, 2, 1.0, Some(m));
 }
 
+/// The output of an f32 attention and the gradients of Σ out ⊙ cot by q, k and v.
+type Outputs = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+fn f32_attention(
+    q: &Tensor<f32>,
+    k: &Tensor<f32>,
+    v: &Tensor<f32>,
+    cot: &Tensor<f32>,
+    heads: usize,
+    scale: f32,
+    mask: Option<Tensor<f32>>,
+) -> Outputs {
+    let mut g = Graph::<f32>::new();
+    let (qv, kv, vv) = (g.input(q.clone()), g.input(k.clone()), g.input(v.clone()));
+    let mv = mask.map(|m| g.constant(m));
+    let out = g.attention(qv, kv, vv, heads, scale, mv);
+    let values = g.data(out).to_vec();
+    let c = g.constant(cot.clone());
+    let prod = g.mul(out, c);
+    let loss = g.sum(prod);
+    let grads = g.backward(loss);
+    let grad = |x| grads.of_input(x).unwrap().data().to_vec();
+    (values, grad(qv), grad(kv), grad(vv))
+}
+
 /// The attention kernels run on the instruction set found at run time (AVX2 here) or on
 /// baseline x86-64; both builds must give the same bits, forward and backward, in f32 where
 /// the vector code runs. Shapes cover full 16-lane blocks and 4-row blocks and their tails.
@@ -207,24 +232,49 @@ fn fused_attention_builds_agree_bit_for_bit() {
         let v = to32(uniform(&mut r, &[b, tk, d], -1.0, 1.0));
         let cot = to32(uniform(&mut r, &[b, tq, d], -1.0, 1.0));
         let m = mask_tensor(mask, b, h, tq, tk, 7700).map(to32);
-        let run = || {
-            let mut g = Graph::<f32>::new();
-            let (qv, kv, vv) = (g.input(q.clone()), g.input(k.clone()), g.input(v.clone()));
-            let mv = m.clone().map(|m| g.constant(m));
-            let out = g.attention(qv, kv, vv, h, 0.3, mv);
-            let values = g.data(out).to_vec();
-            let c = g.constant(cot.clone());
-            let prod = g.mul(out, c);
-            let loss = g.sum(prod);
-            let grads = g.backward(loss);
-            let grad = |x| grads.of_input(x).unwrap().data().to_vec();
-            (values, grad(qv), grad(kv), grad(vv))
-        };
+        let run = || f32_attention(&q, &k, &v, &cot, h, 0.3, m.clone());
         let dispatched = run();
         let baseline = autograd::kernels::with_baseline_kernels(run);
         assert!(
             dispatched == baseline,
             "b{b} h{h} tq{tq} tk{tk} dh{dh}: builds differ"
         );
+    }
+}
+
+/// The kernels skip the keys a mask hides (−inf: exact zeros of the softmax). Skipping must
+/// change no bit: the same attention with every −inf replaced by −1e30 (finite, so no key is
+/// skipped, and its probability still underflows to exactly 0) gives the same values and
+/// gradients. Covers a shared causal mask and per-head causal + padding masks, at lengths that
+/// leave partial 4-row and 16-lane blocks at the span edges, in both builds.
+#[test]
+fn skipping_masked_keys_changes_no_bit() {
+    let mut r = rng(7800);
+    for (b, h, t, dh, per_head) in [(3, 2, 40, 20, false), (2, 3, 37, 17, true)] {
+        let d = h * dh;
+        let to32 = |x: Tensor<f64>| Tensor::<f32>::from_fn(x.shape(), |i| x.data()[i] as f32);
+        let q = to32(uniform(&mut r, &[b, t, d], -2.0, 2.0));
+        let k = to32(uniform(&mut r, &[b, t, d], -2.0, 2.0));
+        let v = to32(uniform(&mut r, &[b, t, d], -1.0, 1.0));
+        let cot = to32(uniform(&mut r, &[b, t, d], -1.0, 1.0));
+        let u = uniform(&mut r, &[b * h, t, t], 0.0, 1.0);
+        // causal; per head also hides random keys (never key 0, so no query sees nothing)
+        let hidden = |e: usize| {
+            let (i, j) = ((e / t) % t, e % t);
+            j > i || (per_head && j > 0 && u.data()[e] < 0.25)
+        };
+        let mask = |fill: f32| {
+            let shape: &[usize] = if per_head { &[b * h, t, t] } else { &[t, t] };
+            Tensor::<f32>::from_fn(shape, |e| if hidden(e) { fill } else { 0.0 })
+        };
+        let run = |m: Tensor<f32>| f32_attention(&q, &k, &v, &cot, h, 0.4, Some(m));
+        let skipped = run(mask(f32::NEG_INFINITY));
+        let visited = run(mask(-1e30));
+        assert!(
+            skipped == visited,
+            "b{b} h{h} t{t} dh{dh} per_head {per_head}: skipping hidden keys changed the result"
+        );
+        let baseline = autograd::kernels::with_baseline_kernels(|| run(mask(f32::NEG_INFINITY)));
+        assert!(skipped == baseline, "b{b} h{h} t{t}: builds differ");
     }
 }
