@@ -163,6 +163,12 @@ pub trait Env: Send {
     fn figure(&self) -> Option<crate::render::Figure> {
         None
     }
+    /// The expected return of an optimal policy from the reset distribution, where the env
+    /// can compute it (the LQR's Riccati optimum); `None` elsewhere. Runs record it beside
+    /// their final evaluation.
+    fn optimal_return(&self) -> Option<f64> {
+        None
+    }
     /// The action that does nothing, if the env has one (zero torque). Used by the delay
     /// layer's no-op warm-up; defaults to zeros for a box and none for a discrete space.
     fn noop_action(&self) -> Option<Action> {

@@ -249,6 +249,28 @@ impl Lqr {
         f64::INFINITY
     }
 
+    /// Expected return (−cost) of one episode under the stationary policy u = −Kx from the
+    /// reset distribution x₀ ~ N(0, σ₀² I): −Σ_{t<T} tr((Q + KᵀRK) Σ_t) with Σ₀ = σ₀² I and
+    /// Σ_{t+1} = (A − BK) Σ_t (A − BK)ᵀ + σ_w² I.
+    pub fn expected_return_of_gain(&self, k: &[Vec<f64>]) -> f64 {
+        let k = to_mat(k);
+        let closed = &self.a - mm(self.b.as_ref(), k.as_ref());
+        let cost_m = &self.q + mm(mm(k.transpose(), self.r.as_ref()).as_ref(), k.as_ref());
+        let n = self.n();
+        let eye = |s: f64| Mat::<f64>::from_fn(n, n, |i, j| if i == j { s } else { 0.0 });
+        let mut sigma = eye(self.cfg.init_std.powi(2));
+        let mut cost = 0.0;
+        for _ in 0..self.cfg.horizon {
+            let prod = mm(cost_m.as_ref(), sigma.as_ref());
+            cost += (0..n).map(|i| prod[(i, i)]).sum::<f64>();
+            sigma = mm(
+                mm(closed.as_ref(), sigma.as_ref()).as_ref(),
+                closed.transpose(),
+            ) + eye(self.cfg.noise_std.powi(2));
+        }
+        -cost
+    }
+
     fn cost(&self, x: &[f64], u: &[f64]) -> f64 {
         let quad = |m: &Mat<f64>, v: &[f64]| -> f64 {
             (0..v.len())
@@ -348,5 +370,15 @@ impl Env for Lqr {
     }
     fn max_episode_steps(&self) -> Option<usize> {
         Some(self.cfg.horizon)
+    }
+    /// The expected episode return of the optimal stationary gain K* (what a static linear
+    /// policy can reach; the finite-horizon optimum's time-varying gains do marginally better
+    /// near the horizon).
+    fn optimal_return(&self) -> Option<f64> {
+        let k = self.solve().ok()?.k;
+        let rows = (0..k.nrows())
+            .map(|i| (0..k.ncols()).map(|j| k[(i, j)]).collect())
+            .collect::<Vec<Vec<f64>>>();
+        Some(self.expected_return_of_gain(&rows))
     }
 }

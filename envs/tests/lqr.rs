@@ -120,6 +120,47 @@ fn rollouts_of_the_optimal_gain_average_the_optimal_cost() {
 }
 
 #[test]
+fn the_optimal_return_is_the_mean_return_of_episodes_under_the_optimal_gain() {
+    // Monte Carlo: 4,000 episodes of the default horizon (300) from the reset distribution,
+    // each with its own seed, against the Lyapunov recursion of `optimal_return`
+    let mut env = Lqr::new(LqrConfig::dean()).unwrap();
+    let expected = env.optimal_return().unwrap();
+    let k = gain_rows(&env.solve().unwrap().k);
+    let returns: Vec<f64> = (0..4000)
+        .map(|ep| {
+            env.reset(Some(ep));
+            let mut ret = 0.0;
+            loop {
+                let x = env.state();
+                let u: Vec<f64> = k
+                    .iter()
+                    .map(|row| -row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>())
+                    .collect();
+                let step = env.step(&Action::F64(u)).unwrap();
+                ret += step.reward;
+                if step.truncated {
+                    return ret;
+                }
+            }
+        })
+        .collect();
+    let n = returns.len() as f64;
+    let mean = returns.iter().sum::<f64>() / n;
+    let se = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+    assert!(
+        (mean - expected).abs() < 3.0 * se,
+        "episodes {mean} ± {se} vs optimal_return {expected}"
+    );
+    // about horizon × J*, less the transient from x₀ ~ N(0, I) below the stationary spread
+    let j = env.solve().unwrap().average_cost;
+    assert!(
+        (expected + 300.0 * j).abs() < 0.1 * 300.0 * j,
+        "{expected} vs {}",
+        -300.0 * j
+    );
+}
+
+#[test]
 fn bad_configurations_are_errors() {
     let mut cfg = LqrConfig::dean();
     cfg.r = vec![

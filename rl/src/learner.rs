@@ -244,6 +244,30 @@ pub fn episode_seed(seed: u64, episode: u64) -> u64 {
     splitmix64(seed ^ 0x7EA1_5EED_0000_0000).wrapping_add(episode)
 }
 
+/// [`evaluate`] with the episodes in parallel (rayon), each acting with its own copy of
+/// `policy` and an RNG seeded by its episode: for a policy whose greedy action uses no
+/// randomness (a deterministic linear or network policy) the returns equal `evaluate`'s, in
+/// the same order, whatever the thread count.
+pub fn evaluate_parallel<P: Policy + Clone + Send + Sync>(
+    policy: &P,
+    spec: &EnvSpec,
+    episodes: usize,
+    seed: u64,
+    clock: Clock,
+) -> Result<Evaluation, EnvError> {
+    use rayon::prelude::*;
+    let returns = (0..episodes)
+        .into_par_iter()
+        .map(|ep| {
+            let (mut policy, mut env) = (policy.clone(), spec.build_agent_env()?);
+            let episode_seed = seed.wrapping_add(ep as u64);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(episode_seed);
+            greedy_return(&mut policy, &mut env, episode_seed, clock, &mut rng)
+        })
+        .collect::<Result<Vec<f64>, EnvError>>()?;
+    Ok(Evaluation::of(clock.step, returns))
+}
+
 /// Deterministic returns of `policy` over `episodes` episodes of `spec` (its delay layer
 /// included), seeds `seed + i`. The policy sees only the agent's views.
 pub fn evaluate(
@@ -257,20 +281,37 @@ pub fn evaluate(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut returns = Vec::with_capacity(episodes);
     for ep in 0..episodes {
-        let mut view = env.reset(Some(seed.wrapping_add(ep as u64)));
-        let mut ret = 0.0;
-        loop {
-            let a = policy.act(&view, Mode::Greedy, clock, &mut rng);
-            let (next, reward, terminated, truncated) = env.step(&a)?;
-            ret += reward;
-            view = next;
-            if terminated || truncated {
-                break;
-            }
-        }
+        let ret = greedy_return(
+            policy,
+            &mut env,
+            seed.wrapping_add(ep as u64),
+            clock,
+            &mut rng,
+        )?;
         returns.push(ret);
     }
     Ok(Evaluation::of(clock.step, returns))
+}
+
+/// The return of one greedy episode of `policy` on `env` reset with `seed`.
+fn greedy_return(
+    policy: &mut dyn Policy,
+    env: &mut envs::registry::AgentEnv,
+    seed: u64,
+    clock: Clock,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Result<f64, EnvError> {
+    let mut view = env.reset(Some(seed));
+    let mut ret = 0.0;
+    loop {
+        let a = policy.act(&view, Mode::Greedy, clock, rng);
+        let (next, reward, terminated, truncated) = env.step(&a)?;
+        ret += reward;
+        view = next;
+        if terminated || truncated {
+            return Ok(ret);
+        }
+    }
 }
 
 /// What a run reports as it goes (to logs, progress bars and checkpointing).

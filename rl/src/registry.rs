@@ -115,6 +115,7 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::vdpo::VDPO,
     &crate::algorithms::ad_ql::AD_QL,
     &crate::algorithms::ad_ql::A_QL,
+    &crate::algorithms::ars::ARS,
 ];
 
 /// The registered algorithm `name`, or an error listing them.

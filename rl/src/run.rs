@@ -285,6 +285,10 @@ pub struct Summary {
     pub steps: u64,
     pub episodes: u64,
     pub final_eval_mean: f64,
+    /// The optimal expected return, where the env computes one (LQR) and the run has no
+    /// delay, for comparison with `final_eval_mean`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimal_return: Option<f64>,
     pub final_eval_median: f64,
     pub final_eval_std: f64,
     pub final_eval_min: f64,
@@ -570,13 +574,15 @@ pub fn execute_with(
     learner.run_until(total, &mut |t, ev| {
         match ev {
             Event::Step => {
+                // every 64 steps (a loop that takes many steps per event, such as ARS's
+                // iterations, updates at every event)
                 let now = t.clock().step;
-                if now.is_multiple_of(64) {
+                if now >= counted + 64 {
                     bar.set_position(now);
                     if let Some(b) = steps {
                         b.inc(now - counted);
-                        counted = now;
                     }
+                    counted = now;
                 }
             }
             Event::Episode {
@@ -655,6 +661,15 @@ pub fn execute_with(
         steps: learner.clock().step,
         episodes: learner.clock().episode,
         final_eval_mean: last.mean,
+        optimal_return: {
+            let spec = EnvSpec::parse(&cfg.env)?;
+            let undelayed = spec.delay.total() == 0 && spec.random_delay.is_none();
+            if undelayed {
+                spec.build_env()?.optimal_return()
+            } else {
+                None
+            }
+        },
         final_eval_median: last.median,
         final_eval_std: last.std,
         final_eval_min: last.min,

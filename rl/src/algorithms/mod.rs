@@ -5,6 +5,7 @@ pub mod ad_dqn;
 pub mod ad_ql;
 pub mod ad_sac;
 pub mod ad_vi;
+pub mod ars;
 pub mod belief_sac;
 pub mod bpql;
 pub mod dcac;

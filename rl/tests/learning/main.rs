@@ -6,6 +6,8 @@
 //! single-threaded test (SAC on the hopper, DFBT's pipeline) kept the other core idle for
 //! minutes. Run one family with `cargo test --release -p rl --test learning -- delayed::`.
 
+/// ARS on the LQR and the hopper (algorithms.md §7).
+mod ars;
 /// The belief methods: DFBT-SAC, D-SAC and VDPO (algorithms.md §13, §14, §16).
 mod belief;
 /// DQN, Double DQN and SAC without delay.
