@@ -594,3 +594,38 @@ fn belief_models_measures_every_belief_and_says_which_are_missing() {
         "belief-models measures inference times in one process",
     );
 }
+
+#[test]
+fn ars_lqr_reports_the_riccati_optimum_beside_the_learned_policy() {
+    // one seed of the quick grid (1M steps, ~1 s): the table's optimum is the env's, and the
+    // learned policy's sampled cost is within 10 % of it
+    let out = scratch(PREFIX, "ars_lqr").join("out");
+    ok(&[
+        "reproduce",
+        "ars-lqr",
+        "--quick",
+        "--seeds",
+        "1",
+        "--out",
+        s(&out),
+    ]);
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let value = |row: usize| {
+        json["rows"][row]["cells"][0]["ours"]["mean"]
+            .as_f64()
+            .unwrap()
+    };
+    let expected = envs::Lqr::new(envs::LqrConfig::dean())
+        .unwrap()
+        .optimal_return()
+        .unwrap();
+    use envs::Env;
+    assert_eq!(value(1), expected, "{json}");
+    assert!(value(2) < 10.0, "{}% above the optimum", value(2));
+    assert!(
+        fs::read_to_string(out.join("report.html"))
+            .unwrap()
+            .contains("<svg")
+    );
+}

@@ -133,6 +133,7 @@ pub fn toy_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable,
             title: format!("toy MDP ({kind}), Δ = 10: greedy Q^Δ return after each episode"),
             x_label: "episode".into(),
             y_label: "mean return of 10 greedy rollouts".into(),
+            percentiles: false,
             series: TOY_METHODS
                 .iter()
                 .map(|m| {
@@ -250,6 +251,7 @@ pub fn acrobot_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTa
                 title: format!("Acrobot, Δ = {d}, {setting}"),
                 x_label: "environment steps".into(),
                 y_label: "evaluation return".into(),
+                percentiles: false,
                 series: ACROBOT_METHODS
                     .iter()
                     .map(|m| {

@@ -84,6 +84,7 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
             title: "Pendulum-v1: delay-free SAC vs the delayed methods at Δ = 10".into(),
             x_label: "environment steps".into(),
             y_label: "evaluation return".into(),
+            percentiles: false,
             series: ARMS
                 .iter()
                 .map(|a| Series {

@@ -8,6 +8,7 @@
 //! builds the table from shards' folders.
 
 pub mod adrl;
+pub mod ars;
 pub mod belief_models;
 pub mod demo;
 pub mod grid;
@@ -78,6 +79,24 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         summary: "the DFBT-SAC table: A-SAC, BPQL, AD-SAC, D-SAC, DFBT-SAC × walkers × constant Δ 8/32/128, with its datasets and beliefs as cells",
         cells: vdpo_dfbt::dfbt_deterministic_cells,
         table: vdpo_dfbt::dfbt_deterministic_table,
+    },
+    Reproduction {
+        name: "ars-lqr",
+        summary: "ARS V1-t on the LQR against the Riccati optimum: final cost and the samples until within 5 %",
+        cells: ars::lqr_cells,
+        table: ars::lqr_table,
+    },
+    Reproduction {
+        name: "ars-walkers",
+        summary: "the ARS Table 2 analogue: maximum average reward of V1, V1-t, V2, V2-t on hopper, walker2d, halfcheetah",
+        cells: ars::walkers_cells,
+        table: ars::walkers_table,
+    },
+    Reproduction {
+        name: "ars-seeds",
+        summary: "ARS over 100 seeds (V2-t on the hopper): percentiles of the final evaluation, median curve with percentile bands",
+        cells: ars::seeds_cells,
+        table: ars::seeds_table,
     },
     Reproduction {
         name: "dfbt-stochastic",

@@ -1,7 +1,7 @@
 //! `report.html`: the page a researcher opens first — one self-contained file (inline SVG,
 //! no scripts or styles from the network) with the table beside the paper's and every curve
 //! group's learning curves overlaid across methods (mean over seeds with a ±1 std band, each
-//! seed faintly).
+//! seed faintly; or, for studies over many seeds, the median with 10–90 % and 25–75 % bands).
 //!
 //! A small inline script measures every figure once the page has laid out and writes the
 //! count of figures that drew something into `<body data-rendered-figures=…>`; the
@@ -46,6 +46,53 @@ fn mean_band(runs: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64)> {
             let m = ys.iter().sum::<f64>() / n;
             let sd = (ys.iter().map(|y| (y - m).powi(2)).sum::<f64>() / n).sqrt();
             (x, m, sd)
+        })
+        .collect()
+}
+
+/// Percentiles over runs on a shared grid of 100 x values (runs of many seeds evaluate at
+/// different steps, e.g. ARS's, whose iterations take as many steps as its episodes last):
+/// each run's value at x is its latest evaluation at or before x, and the grid spans the x
+/// values every run has reached. Returns (x, [p10, p25, p50, p75, p90]).
+fn percentile_bands(runs: &[Vec<(f64, f64)>]) -> Vec<(f64, [f64; 5])> {
+    let runs: Vec<&Vec<(f64, f64)>> = runs.iter().filter(|r| !r.is_empty()).collect();
+    if runs.is_empty() {
+        return Vec::new();
+    }
+    let lo = runs
+        .iter()
+        .map(|r| r[0].0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let hi = runs
+        .iter()
+        .map(|r| r[r.len() - 1].0)
+        .fold(f64::INFINITY, f64::min);
+    let n = 100;
+    (0..=n)
+        .map(|i| {
+            let x = if hi > lo {
+                lo + (hi - lo) * i as f64 / n as f64
+            } else {
+                lo
+            };
+            let mut ys: Vec<f64> = runs
+                .iter()
+                .map(|r| {
+                    r.iter()
+                        .take_while(|p| p.0 <= x)
+                        .last()
+                        .map_or(r[0].1, |p| p.1)
+                })
+                .collect();
+            ys.sort_by(f64::total_cmp);
+            // linear interpolation between order statistics (numpy's default)
+            let q = |p: f64| {
+                let at = p * (ys.len() - 1) as f64;
+                let (k, frac) = (at.floor() as usize, at.fract());
+                let next = ys[(k + 1).min(ys.len() - 1)];
+                ys[k] + frac * (next - ys[k])
+            };
+            (x, [q(0.1), q(0.25), q(0.5), q(0.75), q(0.9)])
         })
         .collect()
 }
@@ -108,6 +155,28 @@ pub fn curve_group_svg(group: &CurveGroup) -> Result<String, String> {
             .map_err(|e| e.to_string())?;
         for (k, s) in group.series.iter().enumerate() {
             let colour = PALETTE[k % PALETTE.len()];
+            if group.percentiles {
+                // the median, and the 25–75 % and 10–90 % bands (lighter)
+                let bands =
+                    percentile_bands(&s.runs.iter().map(|r| r.points.clone()).collect::<Vec<_>>());
+                for (lo, hi, alpha) in [(0, 4, 0.12), (1, 3, 0.22)] {
+                    let upper = bands.iter().map(|b| (b.0, b.1[hi]));
+                    let lower = bands.iter().rev().map(|b| (b.0, b.1[lo]));
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(
+                            upper.chain(lower).collect::<Vec<_>>(),
+                            colour.mix(alpha),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                }
+                chart
+                    .draw_series(LineSeries::new(
+                        bands.iter().map(|b| (b.0, b.1[2])),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(|e| e.to_string())?;
+                continue;
+            }
             for r in &s.runs {
                 chart
                     .draw_series(LineSeries::new(r.points.iter().copied(), colour.mix(0.18)))
@@ -253,4 +322,26 @@ pub fn report_html(t: &ReproTable) -> Result<String, String> {
          });\n</script>\n</body></html>\n",
     );
     Ok(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::percentile_bands;
+
+    #[test]
+    fn percentile_bands_interpolate_between_order_statistics_on_a_shared_grid() {
+        // five runs of constant values 1..5, evaluated at different steps
+        let runs: Vec<Vec<(f64, f64)>> = (1..=5)
+            .map(|k| vec![(k as f64, k as f64), (100.0 + k as f64, k as f64)])
+            .collect();
+        let bands = percentile_bands(&runs);
+        // the grid spans what every run has reached: from step 5 to step 101
+        assert_eq!(bands.first().unwrap().0, 5.0);
+        assert_eq!(bands.last().unwrap().0, 101.0);
+        for (_, q) in &bands {
+            for (got, want) in q.iter().zip([1.4, 2.0, 3.0, 4.0, 4.6]) {
+                assert!((got - want).abs() < 1e-12, "{q:?}");
+            }
+        }
+    }
 }

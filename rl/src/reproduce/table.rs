@@ -77,6 +77,10 @@ pub struct CurveGroup {
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
+    /// Draw each series as its median with 10–90 % and 25–75 % bands over seeds (for studies
+    /// over many seeds, the ARS paper's figure) instead of mean ± std with every seed faint.
+    #[serde(default)]
+    pub percentiles: bool,
 }
 
 /// A reproduction's result.

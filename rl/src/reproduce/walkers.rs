@@ -643,6 +643,7 @@ pub(super) fn table(
                 title: format!("{ptask}, {}", g.delay_text(d)),
                 x_label: "environment steps".into(),
                 y_label: "evaluation return".into(),
+                percentiles: false,
                 series: series_here,
             });
         }
