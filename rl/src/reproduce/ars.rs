@@ -11,7 +11,9 @@
 //!   of the final evaluation and the median learning curve with 10–90 % and 25–75 % bands.
 
 use super::grid::{Cell, CellOutcome, GridOptions};
-use super::table::{CurveGroup, Published, ReproTable, Run, Series, Stat, TableCell, TableRow};
+use super::table::{
+    CurveGroup, Published, ReproTable, Run, Series, Stat, TableCell, TableRow, percentile,
+};
 use super::walkers::paper_rows;
 use crate::RlError;
 use crate::run::RunConfig;
@@ -321,12 +323,7 @@ pub fn seeds_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
 pub fn seeds_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let mut finals: Vec<f64> = outs.iter().map(|o| o.summary.final_eval_mean).collect();
     finals.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let at = p * (finals.len().max(1) - 1) as f64;
-        let (k, frac) = (at.floor() as usize, at.fract());
-        let next = finals[(k + 1).min(finals.len() - 1)];
-        finals[k] + frac * (next - finals[k])
-    };
+    let q = |p: f64| percentile(&finals, p);
     let share = |threshold: f64| {
         100.0 * finals.iter().filter(|&&r| r >= threshold).count() as f64 / finals.len() as f64
     };

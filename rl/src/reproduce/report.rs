@@ -11,7 +11,7 @@ use std::fmt::Write as _;
 
 use plotters::prelude::*;
 
-use super::table::{CurveGroup, ReproTable};
+use super::table::{CurveGroup, ReproTable, percentile};
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -85,13 +85,7 @@ fn percentile_bands(runs: &[Vec<(f64, f64)>]) -> Vec<(f64, [f64; 5])> {
                 })
                 .collect();
             ys.sort_by(f64::total_cmp);
-            // linear interpolation between order statistics (numpy's default)
-            let q = |p: f64| {
-                let at = p * (ys.len() - 1) as f64;
-                let (k, frac) = (at.floor() as usize, at.fract());
-                let next = ys[(k + 1).min(ys.len() - 1)];
-                ys[k] + frac * (next - ys[k])
-            };
+            let q = |p: f64| percentile(&ys, p);
             (x, [q(0.1), q(0.25), q(0.5), q(0.75), q(0.9)])
         })
         .collect()

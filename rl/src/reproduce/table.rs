@@ -33,6 +33,18 @@ impl Stat {
     }
 }
 
+/// The p-quantile (0 ≤ p ≤ 1) of ascending `sorted` values, interpolated linearly between
+/// order statistics (numpy's default); NaN when empty.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let at = p * (sorted.len() - 1) as f64;
+    let (k, frac) = (at.floor() as usize, at.fract());
+    let next = sorted[(k + 1).min(sorted.len() - 1)];
+    sorted[k] + frac * (next - sorted[k])
+}
+
 /// A published mean ± std (std may be absent).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Published {
