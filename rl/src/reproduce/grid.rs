@@ -528,6 +528,11 @@ pub fn run_cells(
                         None
                     })
                 };
+                // the next cell on this thread may run other shapes (a belief's multi-GB
+                // steps, then a small SAC): free the idle buffers the autograd pool keeps per
+                // length, so a grid holds one cell's working set per thread, not the union
+                autograd::pool::release_idle::<f32>();
+                autograd::pool::release_idle::<f64>();
                 let done = done_cells.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 bar.set_message(format!("{} cells, {done} done", todo.len()));
                 match result {
