@@ -542,9 +542,12 @@ impl Learner for Ars {
     ) -> Result<(), RlError> {
         let until = until.min(self.loop_cfg.total_steps);
         while self.state.clock.step < until {
-            // the iteration's 2N episodes ran side by side: all are reported at its end
-            for (ret, length) in self.iteration()? {
-                let episode = self.state.clock.episode;
+            // the iteration's 2N episodes ran side by side: all are reported at its end, in
+            // rollout order, numbered from the episodes before it
+            let episodes = self.iteration()?;
+            let before = self.state.clock.episode - episodes.len() as u64;
+            for (k, (ret, length)) in episodes.into_iter().enumerate() {
+                let episode = before + k as u64 + 1;
                 on_event(
                     self,
                     Event::Episode {
