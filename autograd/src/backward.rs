@@ -687,7 +687,7 @@ fn backward_node<T: Float>(
             };
             let p = data(probs);
             // P and dS are zero where the mask hides a key: the products skip those entries
-            let spans = KeySpans::new(dims, mask.map(data));
+            let spans = KeySpans::keys_and_queries(dims, mask.map(data));
             if need(q) || need(k) {
                 // scale is folded into dS once, so dQ and dK are plain weighted sums
                 let mut ds = pool::take_for_overwrite(dims.head_matrices_len());

@@ -328,6 +328,20 @@ pub enum Event<'a> {
     },
 }
 
+/// Reports `learner`'s latest evaluation (the last of `evaluations()`) with the means of its
+/// update metrics since the one before: what every loop does right after it evaluates.
+pub fn report_evaluation(
+    learner: &dyn Learner,
+    updates: &[(String, f64)],
+    on_event: &mut dyn FnMut(&dyn Learner, Event) -> Result<(), RlError>,
+) -> Result<(), RlError> {
+    let eval = learner
+        .evaluations()
+        .last()
+        .expect("report_evaluation follows an evaluation");
+    on_event(learner, Event::Evaluation { eval, updates })
+}
+
 /// A whole training run, whatever its loop.
 pub trait Learner {
     fn clock(&self) -> Clock;

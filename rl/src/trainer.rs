@@ -37,7 +37,7 @@ use crate::RlError;
 use crate::checkpoint::{load_json, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, MetricSums, Mode, OffPolicyLearner, Policy, UpdateContext,
-    episode_seed, eval_seed, evaluate,
+    episode_seed, eval_seed, evaluate, report_evaluation,
 };
 use crate::replay::{Priority, Replay, ReplayConfig, Row, ViewLayout};
 
@@ -566,14 +566,7 @@ impl<A: OffPolicyLearner> Learner for Trainer<A> {
                 )?;
                 let updates = self.state.metric_sums.take_means();
                 self.state.evals.push(eval);
-                let eval = self.state.evals.last().unwrap();
-                on_event(
-                    self,
-                    Event::Evaluation {
-                        eval,
-                        updates: &updates,
-                    },
-                )?;
+                report_evaluation(self, &updates, on_event)?;
             }
         }
         Ok(())

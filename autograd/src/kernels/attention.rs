@@ -76,8 +76,9 @@ pub struct KeySpans {
 }
 
 impl KeySpans {
-    /// The spans of an additive mask (`[Tq, Tk]` shared or `[B·H, Tq, Tk]`), or whole spans.
-    pub fn new<T: Float>(dims: AttentionDims, mask: Option<&[T]>) -> Self {
+    /// The keys' spans of an additive mask (`[Tq, Tk]` shared or `[B·H, Tq, Tk]`), or whole
+    /// spans: all the forward pass needs.
+    pub fn keys<T: Float>(dims: AttentionDims, mask: Option<&[T]>) -> Self {
         let Some(mask) = mask else {
             return KeySpans::default();
         };
@@ -99,6 +100,17 @@ impl KeySpans {
                 }
             })
             .collect();
+        KeySpans {
+            rows,
+            cols: Vec::new(),
+            per_head,
+        }
+    }
+    /// `keys`, and for every key the queries that see it (the transposed products of the
+    /// backward pass: dK = dSᵀ Q, dV = Pᵀ dC).
+    pub fn keys_and_queries<T: Float>(dims: AttentionDims, mask: Option<&[T]>) -> Self {
+        let KeySpans { rows, per_head, .. } = Self::keys(dims, mask);
+        let AttentionDims { tq, tk, .. } = dims;
         // a key's queries: the first and last rows whose span holds it (Σ span lengths)
         let mut cols = vec![[u32::MAX, 0]; rows.len() / tq * tk];
         for (set, spans) in rows.chunks_exact(tq).enumerate() {
@@ -139,6 +151,10 @@ impl KeySpans {
     ) -> (usize, usize) {
         let set = if self.per_head { b * dims.heads + h } else { 0 };
         let (spans, per_set, whole) = if transposed {
+            assert!(
+                self.cols.len() == self.rows.len() / dims.tq * dims.tk,
+                "KeySpans::block: the queries' spans were not computed (keys_and_queries)"
+            );
             (&self.cols, dims.tk, dims.tq)
         } else {
             (&self.rows, dims.tq, dims.tk)

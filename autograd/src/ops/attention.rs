@@ -56,7 +56,7 @@ impl<'a, T: Float> Graph<'a, T> {
             );
         }
         // the keys each query can see: the products skip the −inf part of the mask
-        let spans = KeySpans::new(dims, mask.map(|m| self.data(m)));
+        let spans = KeySpans::keys(dims, mask.map(|m| self.data(m)));
         let mut probs = pool::take_for_overwrite(dims.head_matrices_len());
         row_dots(dims, &spans, self.data(q), self.data(k), &mut probs);
         softmax_rows(dims, &spans, &mut probs, scale, mask.map(|m| self.data(m)));

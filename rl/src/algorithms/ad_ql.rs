@@ -33,6 +33,7 @@ use crate::RlError;
 use crate::checkpoint::{load_json, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, evaluate,
+    report_evaluation,
 };
 use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, Validate, resolve_typed, typed};
 
@@ -424,14 +425,7 @@ impl Learner for TabularRun {
                     self.state.learner.aux_q.len() as f64,
                 ),
             ];
-            let eval = self.state.evals.last().unwrap();
-            on_event(
-                self,
-                Event::Evaluation {
-                    eval,
-                    updates: &updates,
-                },
-            )?;
+            report_evaluation(self, &updates, on_event)?;
         }
         Ok(())
     }

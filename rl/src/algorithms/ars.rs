@@ -48,8 +48,10 @@ use crate::RlError;
 use crate::checkpoint::{load_json, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, evaluate_parallel,
+    report_evaluation,
 };
 use crate::registry::{ALL_DELAYS, Actions, Algorithm, Validate, resolve_typed, typed};
+use crate::trainer::agent_dims;
 
 /// Which of the paper's four versions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -269,17 +271,13 @@ pub struct LinearPolicy {
 impl LinearPolicy {
     /// The action for the input x (the view's augmented state).
     pub fn action(&self, x: &[f32]) -> Vec<f64> {
-        let z: Vec<f64> = x
-            .iter()
-            .zip(&self.mean)
-            .zip(&self.inv_std)
-            .map(|((&x, m), w)| (f64::from(x) - m) * w)
-            .collect();
+        // z_j = (x_j − μ_j) w_j, recomputed per row rather than stored: no buffer per step
+        let z = |j: usize| (f64::from(x[j]) - self.mean[j]) * self.inv_std[j];
         self.m
-            .chunks_exact(z.len())
+            .chunks_exact(x.len())
             .zip(self.low.iter().zip(&self.high))
             .map(|(row, (&lo, &hi))| {
-                let a: f64 = row.iter().zip(&z).map(|(m, z)| m * z).sum();
+                let a: f64 = row.iter().enumerate().map(|(j, m)| m * z(j)).sum();
                 a.clamp(lo, hi)
             })
             .collect()
@@ -373,7 +371,8 @@ pub struct Ars {
 
 impl Ars {
     pub fn new(spec: &EnvSpec, loop_cfg: ArsLoopConfig, cfg: ArsConfig) -> Result<Self, RlError> {
-        let (low, high) = match spec.build_env()?.action_space() {
+        let dims = agent_dims(spec)?;
+        let (low, high) = match dims.space {
             Space::Box { low, high } => (low, high),
             Space::Discrete(_) => {
                 return Err(RlError::config(format!(
@@ -382,7 +381,8 @@ impl Ars {
                 )));
             }
         };
-        let dim = spec.build_agent_env()?.reset(Some(0)).augmented().len();
+        // x: the view's augmented state
+        let dim = dims.view_dim;
         let params = low.len() * dim;
         if params >= cfg.noise_table {
             return Err(RlError::config(format!(
@@ -579,14 +579,7 @@ impl Learner for Ars {
                     ("sigma_r".to_string(), self.state.last_sigma),
                     ("train_return".to_string(), self.state.last_return),
                 ];
-                let eval = self.state.evals.last().expect("just pushed");
-                on_event(
-                    self,
-                    Event::Evaluation {
-                        eval,
-                        updates: &updates,
-                    },
-                )?;
+                report_evaluation(self, &updates, on_event)?;
             }
         }
         Ok(())

@@ -40,6 +40,7 @@ use crate::checkpoint::{Archive, load_json, save_json};
 use crate::common::{load_net, save_net};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, evaluate,
+    report_evaluation,
 };
 use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, Validate, typed};
 use crate::run::RunConfig;
@@ -583,14 +584,7 @@ impl Learner for Dida {
                 ),
                 ("expert_return".to_string(), self.state.expert_return),
             ];
-            let eval = self.state.evals.last().unwrap();
-            on_event(
-                self,
-                Event::Evaluation {
-                    eval,
-                    updates: &updates,
-                },
-            )?;
+            report_evaluation(self, &updates, on_event)?;
         }
         Ok(())
     }
