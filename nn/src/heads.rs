@@ -184,7 +184,9 @@ impl TanhGaussian {
         g.add(s, b)
     }
     /// Reparameterised action and its log-probability: mean and raw log-std `[B, A]`,
-    /// ε `[B, A]` standard normal -> (action `[B, A]`, log π `[B, 1]`).
+    /// ε `[B, A]` standard normal -> (action `[B, A]`, log π `[B, 1]`). An ensemble's
+    /// `[N, B, A]` works alike (log π `[N, B, 1]`): every step is elementwise or over the
+    /// last axis.
     #[track_caller]
     pub fn sample<T: Float>(
         &self,
@@ -195,8 +197,8 @@ impl TanhGaussian {
     ) -> (Var, Var) {
         let s = g.shape(mean);
         assert!(
-            s.rank() == 2
-                && s.dim(1) == self.action_dim()
+            (s.rank() == 2 || s.rank() == 3)
+                && s.dim(s.rank() - 1) == self.action_dim()
                 && eps.shape() == s
                 && g.shape(raw_log_std) == s,
             "TanhGaussian::sample: mean {s}, log-std {}, eps {} for {} action dims",

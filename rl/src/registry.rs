@@ -116,6 +116,9 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::ad_ql::AD_QL,
     &crate::algorithms::ad_ql::A_QL,
     &crate::algorithms::ars::ARS,
+    &crate::algorithms::sunrise_sac::SUNRISE_SAC,
+    &crate::algorithms::sunrise_sac::SUNRISE_A_SAC,
+    &crate::algorithms::sunrise_sac::SUNRISE_BPQL,
 ];
 
 /// The registered algorithm `name`, or an error listing them.
@@ -222,6 +225,74 @@ where
     let a: A = typed(agent, "[agent]")?;
     a.validate()?;
     Ok((table_of(&l), table_of(&a)))
+}
+
+/// An ensemble version's `[agent]` table split into its base method's table and the
+/// ensemble's settings (the `[agent.ensemble]` sub-table; defaults when absent).
+pub fn split_ensemble<E: DeserializeOwned>(agent: &Table) -> Result<(Table, E), RlError> {
+    let mut base = agent.clone();
+    let ensemble = match base.remove("ensemble") {
+        None => Table::new(),
+        Some(Value::Table(t)) => t,
+        Some(_) => {
+            return Err(RlError::config(
+                "[agent.ensemble] must be a table (members, bootstrap, ...)",
+            ));
+        }
+    };
+    Ok((base, typed(&ensemble, "[agent.ensemble]")?))
+}
+
+/// The typed round trip of an ensemble version (`--ensemble sunrise`): the base method's
+/// `[agent]` keys as the base types them, plus its `[agent.ensemble]` sub-table.
+pub fn resolve_ensemble<L, A, E>(trainer: &Table, agent: &Table) -> Result<(Table, Table), RlError>
+where
+    L: DeserializeOwned + Serialize + Validate,
+    A: DeserializeOwned + Serialize + Validate,
+    E: DeserializeOwned + Serialize + Validate,
+{
+    let (base, ensemble) = split_ensemble::<E>(agent)?;
+    ensemble.validate()?;
+    let (trainer, mut agent) = resolve_typed::<L, A>(trainer, &base)?;
+    agent.insert("ensemble".into(), Value::Table(table_of(&ensemble)));
+    Ok((trainer, agent))
+}
+
+/// The ensemble versions: `--ensemble KIND` turns `--algo BASE` into `KIND-BASE`, which
+/// starts from its base's presets (rl/presets/BASE/) and then its own.
+pub const ENSEMBLES: &[&str] = &["sunrise"];
+
+/// The registered `KIND-BASE` for `--ensemble KIND --algo BASE`, or why there is none.
+pub fn ensemble_of(kind: &str, base: &str) -> Result<&'static Algorithm, RlError> {
+    if !ENSEMBLES.contains(&kind) {
+        return Err(RlError::config(format!(
+            "--ensemble {kind}: unknown ensemble (known: {})",
+            ENSEMBLES.join(", ")
+        )));
+    }
+    let name = format!("{kind}-{base}");
+    ALGORITHMS
+        .iter()
+        .copied()
+        .find(|a| a.name == name)
+        .ok_or_else(|| {
+            let bases: Vec<&str> = ALGORITHMS
+                .iter()
+                .filter_map(|a| a.name.strip_prefix(kind)?.strip_prefix('-'))
+                .collect();
+            RlError::config(format!(
+                "--ensemble {kind}: {base} has no {kind} version (those that have one: {})",
+                bases.join(", ")
+            ))
+        })
+}
+
+/// The base method of an ensemble version (`sunrise-bpql` -> `bpql`), if `name` is one.
+pub fn ensemble_base(name: &str) -> Option<&'static Algorithm> {
+    let base = ENSEMBLES
+        .iter()
+        .find_map(|kind| name.strip_prefix(kind)?.strip_prefix('-'))?;
+    ALGORITHMS.iter().copied().find(|a| a.name == base)
 }
 
 /// Builds the off-policy loop around the learner `make` builds for the env's dimensions.

@@ -48,6 +48,8 @@ impl RunConfig {
 
     /// The settings of `algo` on `env`: the config types' defaults, then the algorithm's
     /// `default.toml` preset and its preset for the env's base name (rl/presets/), resolved.
+    /// An ensemble version (`sunrise-bpql`) layers base default < own default < base env
+    /// preset < own env preset.
     pub fn preset(algo: &str, env: &str) -> Result<Self, RlError> {
         let entry = algorithm(algo)?;
         let spec = EnvSpec::parse(env)?;
@@ -57,15 +59,24 @@ impl RunConfig {
             trainer: Table::new(),
             agent: Table::new(),
         };
+        // an ensemble version (sunrise-bpql) starts from its base's presets (bpql's); the
+        // env presets come after both defaults, as the more specific
+        let owners: Vec<&str> = crate::registry::ensemble_base(entry.name)
+            .into_iter()
+            .chain([entry])
+            .map(|a| a.name)
+            .collect();
         for name in ["default", spec.name.as_str()] {
-            if let Some(text) = preset_text(entry.name, name) {
-                let file: Table = text.parse().map_err(|e: toml::de::Error| {
-                    RlError::config(format!(
-                        "preset rl/presets/{algo}/{name}.toml: {}",
-                        e.message().trim()
-                    ))
-                })?;
-                cfg.apply_tables(&file, &format!("preset rl/presets/{algo}/{name}.toml"))?;
+            for &owner in &owners {
+                if let Some(text) = preset_text(owner, name) {
+                    let file: Table = text.parse().map_err(|e: toml::de::Error| {
+                        RlError::config(format!(
+                            "preset rl/presets/{owner}/{name}.toml: {}",
+                            e.message().trim()
+                        ))
+                    })?;
+                    cfg.apply_tables(&file, &format!("preset rl/presets/{owner}/{name}.toml"))?;
+                }
             }
         }
         cfg.resolve()?;

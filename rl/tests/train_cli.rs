@@ -254,6 +254,31 @@ batch_size = 64
 }
 
 #[test]
+fn sunrise_resume_is_bit_exact_with_masks_ucb_and_a_delay() {
+    // SUNRISE over A-SAC: the replay's bootstrap masks and their RNG, every member's
+    // networks, optimisers and temperature, and UCB acting mid-episode must all come back
+    resume_equals_uninterrupted(
+        "resume_sunrise",
+        r#"
+algo = "sunrise-a-sac"
+env = "pendulum:delay=2,max_steps=300"
+[trainer]
+random_steps = 500
+update_after = 1000
+eval_every = 1000
+eval_episodes = 2
+buffer_size = 5000
+[agent]
+hidden = [32, 32]
+batch_size = 64
+[agent.ensemble]
+members = 3
+ucb_lambda = 1.0
+"#,
+    );
+}
+
+#[test]
 fn bad_input_is_one_clear_line_exit_2_and_nothing_written() {
     let dir = scratch("bad");
     let out = dir.join("never");

@@ -30,7 +30,8 @@ use rand::rngs::Xoshiro256PlusPlus;
 use crate::RlError;
 use crate::algorithms::sac::SacConfig;
 use crate::common::sac::{
-    GaussianActor, Temperature, TwinCritic, act, actor_step, critic_step, soft_target,
+    GaussianActor, SacFamily, SacInputs, Temperature, TwinCritic, act, actor_step, critic_step,
+    soft_target,
 };
 use crate::common::{load_net, load_opt, save_net, save_opt};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
@@ -65,8 +66,9 @@ impl Bpql {
         let (low, high) = SacConfig::action_box(dims, "BPQL")?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let act_dim = low.len();
-        let actor = GaussianActor::new(dims.view_dim, &cfg.hidden, act_dim, cfg.init, &mut rng);
-        let beta_critic = TwinCritic::new(dims.state_dim, act_dim, &cfg.hidden, cfg.init, &mut rng);
+        let (x_dim, s_dim) = <Self as SacFamily>::input_dims(dims);
+        let actor = GaussianActor::new(x_dim, &cfg.hidden, act_dim, cfg.init, &mut rng);
+        let beta_critic = TwinCritic::new(s_dim, act_dim, &cfg.hidden, cfg.init, &mut rng);
         Ok(Bpql {
             actor_opt: Adam::new(&actor, AdamConfig::lr(cfg.actor_lr)),
             critic_opt: Adam::new(&beta_critic, AdamConfig::lr(cfg.critic_lr)),
@@ -82,8 +84,12 @@ impl Bpql {
 
     /// One BPQL update on `batch` (the module docs' steps, in order); returns |Q_β,1 − y|.
     pub fn learn(&mut self, batch: &Batch, rng: &mut impl rand::Rng) -> Vec<f64> {
-        let (x, x_next) = (batch.view(), batch.next_view());
-        let (s, s_next) = (batch.state(), batch.next_state());
+        let SacInputs {
+            actor: x,
+            actor_next: x_next,
+            critic: s,
+            critic_next: s_next,
+        } = Self::inputs(batch);
         let alpha = self.temperature.alpha();
         // β-critic: y = r + γ(1 − d)[min Q̄_β(s', ã') − α log π(ã'|x')], ã' ~ π(·|x')
         let y = soft_target(
@@ -150,13 +156,33 @@ impl Policy for Bpql {
     }
 }
 
-impl OffPolicyLearner for Bpql {
-    fn columns(&self) -> Columns {
+/// BPQL: the actor on the view x, the β-critic on the true state s from hindsight.
+impl SacFamily for Bpql {
+    const NAME: &'static str = "bpql";
+    const CRITICS_ON_VIEW: bool = false;
+    fn input_dims(dims: &EnvDims) -> (usize, usize) {
+        (dims.view_dim, dims.state_dim)
+    }
+    fn columns() -> Columns {
         Columns {
             view: true,
             state: true,
             ..Columns::default()
         }
+    }
+    fn inputs(batch: &Batch) -> SacInputs<'_> {
+        SacInputs {
+            actor: batch.view(),
+            actor_next: batch.next_view(),
+            critic: batch.state(),
+            critic_next: batch.next_state(),
+        }
+    }
+}
+
+impl OffPolicyLearner for Bpql {
+    fn columns(&self) -> Columns {
+        <Self as SacFamily>::columns()
     }
     fn action_coding(&self) -> ActionCoding {
         ActionCoding::Continuous {

@@ -12,4 +12,5 @@ pub mod dcac;
 pub mod dida;
 pub mod dqn;
 pub mod sac;
+pub mod sunrise_sac;
 pub mod vdpo;

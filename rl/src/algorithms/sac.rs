@@ -23,7 +23,7 @@ use rand::rngs::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::common::sac::{SacCore, SacInputs};
+use crate::common::sac::{SacCore, SacFamily, SacInputs};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
@@ -158,14 +158,8 @@ impl Sac {
         ctx: UpdateContext,
         rng: &mut impl rand::Rng,
     ) -> Vec<f64> {
-        let (x, x_next) = (batch.view(), batch.next_view());
-        let inputs = SacInputs {
-            actor: x,
-            actor_next: x_next,
-            critic: x,
-            critic_next: x_next,
-        };
-        self.core.update(batch, inputs, ctx.update, rng)
+        self.core
+            .update(batch, Self::inputs(batch), ctx.update, rng)
     }
 }
 
@@ -181,12 +175,33 @@ impl Policy for Sac {
     }
 }
 
-impl OffPolicyLearner for Sac {
-    fn columns(&self) -> Columns {
+/// SAC reads the view x everywhere.
+impl SacFamily for Sac {
+    const NAME: &'static str = "sac";
+    const CRITICS_ON_VIEW: bool = true;
+    fn input_dims(dims: &EnvDims) -> (usize, usize) {
+        (dims.view_dim, dims.view_dim)
+    }
+    fn columns() -> Columns {
         Columns {
             view: true,
             ..Columns::default()
         }
+    }
+    fn inputs(batch: &Batch) -> SacInputs<'_> {
+        let (x, x_next) = (batch.view(), batch.next_view());
+        SacInputs {
+            actor: x,
+            actor_next: x_next,
+            critic: x,
+            critic_next: x_next,
+        }
+    }
+}
+
+impl OffPolicyLearner for Sac {
+    fn columns(&self) -> Columns {
+        <Self as SacFamily>::columns()
     }
     fn action_coding(&self) -> ActionCoding {
         ActionCoding::Continuous {

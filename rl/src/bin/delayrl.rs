@@ -172,6 +172,10 @@ struct TrainArgs {
     /// Observation delay in steps (sets the env's `delay` option).
     #[arg(long)]
     delay: Option<usize>,
+    /// Train the algorithm's ensemble version instead: `sunrise` turns --algo sac, a-sac,
+    /// bpql into sunrise-sac, sunrise-a-sac, sunrise-bpql (its settings: [agent.ensemble]).
+    #[arg(long)]
+    ensemble: Option<String>,
     /// Total environment steps.
     #[arg(long)]
     steps: Option<u64>,
@@ -358,6 +362,7 @@ fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
         if a.algo.is_some()
             || a.env.is_some()
             || a.delay.is_some()
+            || a.ensemble.is_some()
             || a.seed.is_some()
             || a.config.is_some()
         {
@@ -383,6 +388,14 @@ fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
             RunConfig::preset(algo, env)?
         }
     };
+    if let Some(kind) = &a.ensemble {
+        // the ensemble version of the algorithm named, from its presets (and the file's)
+        let lifted = rl::registry::ensemble_of(kind, &cfg.algo)?.name;
+        cfg = match &a.config {
+            Some(path) => RunConfig::from_file(path, Some(lifted), a.env.as_deref())?,
+            None => RunConfig::preset(lifted, &cfg.env)?,
+        };
+    }
     if let Some(d) = a.delay {
         cfg.set_delay(d);
     }

@@ -1,8 +1,10 @@
 //! Parts shared by the algorithms: SAC's actor, critics, temperature and losses; the DQN
 //! family's Q-networks, TD losses and schedules.
 
+pub mod ensemble;
 pub mod q;
 pub mod sac;
+pub mod sunrise;
 
 use std::path::Path;
 

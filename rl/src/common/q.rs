@@ -140,9 +140,7 @@ impl<T: Float> QNetwork<T> {
         }
         let adv = self.trunk.layers[n - 1].forward(g, h);
         let v = value.forward(g, h);
-        let mean_adv = g.mean_last(adv);
-        let centred = g.sub(adv, mean_adv);
-        g.add(v, centred)
+        dueling(g, v, adv)
     }
     pub fn actions(&self) -> usize {
         self.trunk.d_out()
@@ -162,6 +160,13 @@ impl QNetwork {
         let q = self.q_values(&Tensor::from_vec([1, x.len()], x.to_vec()));
         greedy(&q, self.actions())[0]
     }
+}
+
+/// The dueling combination Q = V + A − mean_a A (Wang et al. 2016), over the last axis.
+pub fn dueling<T: Float>(g: &mut Graph<'_, T>, value: Var, advantage: Var) -> Var {
+    let mean_adv = g.mean_last(advantage);
+    let centred = g.sub(advantage, mean_adv);
+    g.add(value, centred)
 }
 
 /// ε-greedy on `q` for one input.

@@ -417,6 +417,22 @@ pub struct SacInputs<'b> {
     pub critic_next: &'b Tensor,
 }
 
+/// What a SAC-family method is to an ensemble of it (SUNRISE, `--ensemble sunrise`): which
+/// inputs its actor and critics read, from the replay and when acting. SAC / A-SAC read the
+/// view everywhere; BPQL's critics read the true state, which the acting agent never sees.
+pub trait SacFamily: Send + 'static {
+    /// Its registry name.
+    const NAME: &'static str;
+    /// Can its critics be evaluated at what the agent sees when it acts (UCB exploration)?
+    const CRITICS_ON_VIEW: bool;
+    /// The sizes of (actor input, critic input) on an env.
+    fn input_dims(dims: &crate::trainer::EnvDims) -> (usize, usize);
+    /// The replay columns its inputs come from.
+    fn columns() -> crate::replay::Columns;
+    /// The inputs of an update on `batch`.
+    fn inputs(batch: &Batch) -> SacInputs<'_>;
+}
+
 /// What the latest update did, for the logs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SacStats {

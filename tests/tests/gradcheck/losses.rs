@@ -55,7 +55,7 @@ fn min_abs(v: &[f64]) -> f64 {
 }
 
 /// The smallest |pre-activation| of `mlp`'s ReLU layers at `x` (∞ without any).
-fn relu_margin(mlp: &Mlp<f64>, x: &Tensor<f64>) -> f64 {
+pub(crate) fn relu_margin(mlp: &Mlp<f64>, x: &Tensor<f64>) -> f64 {
     assert!(mlp.norms.is_empty(), "relu_margin: no LayerNorm support");
     let mut g = Graph::inference();
     let mut h = g.constant(x.clone());
@@ -86,7 +86,11 @@ fn concat(a: &Tensor<f64>, b: &Tensor<f64>) -> Tensor<f64> {
 }
 
 /// How far the twin critics at (x, a) are from a ReLU kink and from a min(Q1, Q2) tie.
-fn critic_margins(critic: &TwinCritic<f64>, x: &Tensor<f64>, a: &Tensor<f64>) -> (f64, f64) {
+pub(crate) fn critic_margins(
+    critic: &TwinCritic<f64>,
+    x: &Tensor<f64>,
+    a: &Tensor<f64>,
+) -> (f64, f64) {
     let xa = concat(x, a);
     let relu = relu_margin(&critic.q1, &xa).min(relu_margin(&critic.q2, &xa));
     let mut g = Graph::inference();
@@ -102,7 +106,7 @@ fn critic_margins(critic: &TwinCritic<f64>, x: &Tensor<f64>, a: &Tensor<f64>) ->
 
 /// The actor's sampled action at (x, ε) and how far its trunk is from a ReLU kink and its
 /// raw log-std from a clamp bound (∞ for the squash).
-fn actor_point(
+pub(crate) fn actor_point(
     actor: &GaussianActor<f64>,
     head: &TanhGaussian,
     x: &Tensor<f64>,

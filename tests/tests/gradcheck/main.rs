@@ -15,4 +15,5 @@ mod matmul;
 mod property;
 mod reduce;
 mod structural;
+mod sunrise;
 mod vdpo;
