@@ -15,6 +15,7 @@ use crate::kernels::broadcast::{Side, binary_backward};
 use crate::kernels::dispatch;
 use crate::kernels::elementwise::{acc1, acc2, acc3};
 use crate::kernels::matmul::{MatOperand, MatmulPlan, gemm};
+use crate::ops::matmul::for_each_member;
 use crate::ops_support::{FRAC_1_SQRT_2, FRAC_1_SQRT_2PI, GELU_C, GELU_K, sigmoid};
 use crate::ops_support::{LayerNormBackward, invert_perm, permute_copy};
 use crate::{Float, Grads, Graph, Shape, Tensor, Var, pool};
@@ -506,6 +507,70 @@ fn backward_node<T: Float>(
                 let dst = store.slot_zeroed(b, shape(b));
                 for row in g.chunks_exact(d_out.max(1)) {
                     acc1(dst, false, row, |v| v);
+                }
+            }
+        }
+
+        Op::EnsembleLinear { x, w, b } => {
+            // Y_i = X_i·W_i + b_i: dX_i = dY_i·W_iᵀ (summed over i for a shared X),
+            // dW_i = X_iᵀ·dY_i, db_i = Σ_rows dY_i; every member's products apart (on the
+            // rayon pool when large), a shared X's sum in member order
+            let (sx, sw) = (shape(x), shape(w));
+            let (members, d_in, d_out) = (sw.dim(0), sw.dim(1), sw.dim(2));
+            let shared = sx.rank() == 2;
+            let rows = if shared { sx.dim(0) } else { sx.dim(1) };
+            let work = rows * d_in * d_out;
+            let (xd, wd) = (data(x), data(w));
+            let dy = |i: usize| &g[i * rows * d_out..(i + 1) * rows * d_out];
+            let w_of = |i: usize| &wd[i * d_in * d_out..(i + 1) * d_in * d_out];
+            let x_of = |i: usize| {
+                if shared {
+                    xd
+                } else {
+                    &xd[i * rows * d_in..(i + 1) * rows * d_in]
+                }
+            };
+            // dX_i = dY_i·W_iᵀ into `dst` (accumulating or not)
+            let dx = |i: usize, dst: &mut [T], accumulate: bool| {
+                gemm(
+                    dst,
+                    accumulate,
+                    MatOperand::new(dy(i), rows, d_out, false),
+                    MatOperand::new(w_of(i), d_in, d_out, true),
+                    T::ONE,
+                )
+            };
+            if need(x) {
+                let (dst, fresh) = store.slot(x, sx);
+                if shared {
+                    for i in 0..members {
+                        dx(i, dst, !fresh || i > 0);
+                    }
+                } else {
+                    for_each_member(dst, rows * d_in, work, |i, d| dx(i, d, !fresh));
+                }
+            }
+            if need(w) {
+                let (dst, fresh) = store.slot(w, sw);
+                for_each_member(dst, d_in * d_out, work, |i, d| {
+                    gemm(
+                        d,
+                        !fresh,
+                        MatOperand::new(x_of(i), rows, d_in, true),
+                        MatOperand::new(dy(i), rows, d_out, false),
+                        T::ONE,
+                    )
+                });
+            }
+            if let Some(b) = b
+                && need(b)
+            {
+                let dst = store.slot_zeroed(b, shape(b));
+                for i in 0..members {
+                    let db = &mut dst[i * d_out..(i + 1) * d_out];
+                    for row in dy(i).chunks_exact(d_out.max(1)) {
+                        acc1(db, false, row, |v| v);
+                    }
                 }
             }
         }

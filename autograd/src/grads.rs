@@ -75,6 +75,36 @@ impl<T: Float> Grads<T> {
         }
         norm
     }
+    /// `clip_global_norm` for each of `members` independent models stacked along every
+    /// gradient's leading axis (an ensemble: slice i of every tensor is member i's), so
+    /// clipping one member never scales another's step; returns the members' norms before.
+    #[track_caller]
+    pub fn clip_norm_per_member(&mut self, max_norm: T, members: usize) -> Vec<T> {
+        let mut sums = vec![0f64; members];
+        for (_, g) in &self.params {
+            assert!(
+                g.dims().first() == Some(&members),
+                "clip_norm_per_member: a gradient of shape {:?} is not stacked over {members} members",
+                g.dims()
+            );
+            let per = g.data().len() / members;
+            for (i, chunk) in g.data().chunks(per).enumerate() {
+                sums[i] += chunk.iter().map(|v| v.to_f64() * v.to_f64()).sum::<f64>();
+            }
+        }
+        let norms: Vec<f64> = sums.iter().map(|s| s.sqrt()).collect();
+        for (_, g) in &mut self.params {
+            let per = g.data().len() / members;
+            for (chunk, norm) in g.data_mut().chunks_mut(per).zip(&norms) {
+                let coef = max_norm.to_f64() / (norm + 1e-6);
+                if coef < 1.0 {
+                    let c = T::from_f64(coef);
+                    chunk.iter_mut().for_each(|v| *v *= c);
+                }
+            }
+        }
+        norms.into_iter().map(T::from_f64).collect()
+    }
     /// Adds another pass's gradients into these (for losses built in separate graphs).
     pub fn accumulate(&mut self, other: Grads<T>) {
         for (id, g) in other.params {

@@ -136,6 +136,11 @@ pub(crate) enum Op<T> {
         w: Var,
         b: Option<Var>,
     },
+    EnsembleLinear {
+        x: Var,
+        w: Var,
+        b: Option<Var>,
+    },
     Permute {
         x: Var,
         perm: [u8; 4],

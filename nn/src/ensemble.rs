@@ -32,8 +32,7 @@ impl<T: Float> EnsembleLinear<T> {
     /// x: `[N, B, d_in]` (one input per member) or `[B, d_in]` (shared) -> `[N, B, d_out]`.
     pub fn forward<'a>(&'a self, g: &mut Graph<'a, T>, x: Var) -> Var {
         let (w, b) = (g.param(&self.weight), g.param(&self.bias));
-        let y = g.matmul(x, w);
-        g.add(y, b)
+        g.ensemble_linear(x, w, Some(b))
     }
     /// Member `i` as a plain `Linear` (a copy).
     pub fn member(&self, i: usize) -> Linear<T> {

@@ -119,6 +119,9 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::sunrise_sac::SUNRISE_SAC,
     &crate::algorithms::sunrise_sac::SUNRISE_A_SAC,
     &crate::algorithms::sunrise_sac::SUNRISE_BPQL,
+    &crate::algorithms::sunrise_dqn::SUNRISE_DQN,
+    &crate::algorithms::sunrise_dqn::SUNRISE_DDQN,
+    &crate::algorithms::sunrise_dqn::SUNRISE_A_DQN,
 ];
 
 /// The registered algorithm `name`, or an error listing them.

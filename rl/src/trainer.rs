@@ -91,6 +91,10 @@ pub struct OffPolicyConfig {
     /// Rewards are multiplied by this before they enter replay (what the learner sees);
     /// logs and evaluations report the env's own rewards. The IB thesis trains on cost/100.
     pub reward_scale: f64,
+    /// σ of Gaussian noise added to every reward before it enters replay, r + σ·N(0, 1)
+    /// (SUNRISE's noisy-reward ablation, Lee et al. 2021); logs and evaluations report the
+    /// env's own rewards. 0: none.
+    pub reward_noise: f64,
     /// Store time-limit truncations as terminal (no bootstrap), as the IB thesis code and
     /// several reference codes do (algorithms.md §20 rows 5, 12). Off: truncation bootstraps.
     pub truncation_as_terminal: bool,
@@ -118,6 +122,7 @@ impl Default for OffPolicyConfig {
             seed: 1,
             lr_final_fraction: 1.0,
             reward_scale: 1.0,
+            reward_noise: 0.0,
             truncation_as_terminal: false,
             privileged_acting: false,
         }
@@ -154,6 +159,9 @@ impl OffPolicyConfig {
         }
         if !(self.reward_scale.is_finite() && self.reward_scale != 0.0) {
             return bad("reward_scale", "must be a finite, non-zero number");
+        }
+        if !(self.reward_noise >= 0.0 && self.reward_noise.is_finite()) {
+            return bad("reward_noise", "must be a number >= 0 (0: no noise)");
         }
         if let Some(p) = &self.per {
             if !(0.0..=1.0).contains(&p.alpha) {
@@ -216,17 +224,37 @@ impl LoopEnv {
     }
 }
 
-/// What a hindsight row stores, with the loop's reward scale and terminal rule.
+/// The reward a row stores: (r + σ·N(0, 1))·scale, the noise drawn from the loop's own
+/// noise stream (none without `reward_noise`).
+fn stored_reward(
+    reward: f64,
+    cfg: &OffPolicyConfig,
+    noise: &mut Option<Xoshiro256PlusPlus>,
+) -> f32 {
+    let noisy = match noise {
+        Some(rng) => {
+            reward
+                + cfg.reward_noise
+                    * rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, rng)
+        }
+        None => reward,
+    };
+    (noisy * cfg.reward_scale) as f32
+}
+
+/// What a hindsight row stores, with the loop's terminal rule (`reward` as `stored_reward`
+/// gives it).
 fn hindsight_row<'a>(
     h: &'a HindsightTransition,
     action: &'a [f32],
+    reward: f32,
     features: (&'a [f32], &'a [f32]),
     cfg: &OffPolicyConfig,
 ) -> Row<'a> {
     Row {
         state: &h.state,
         action,
-        reward: (h.reward * cfg.reward_scale) as f32,
+        reward,
         next_state: &h.next_state,
         terminated: h.terminated || (cfg.truncation_as_terminal && h.truncated),
         truncated: h.truncated,
@@ -259,6 +287,9 @@ struct LoopState {
     /// not released yet, oldest first (the newest is the current view's).
     #[serde(default)]
     pending_features: VecDeque<Vec<f32>>,
+    /// With `reward_noise`: the stream the training rewards' noise comes from.
+    #[serde(default)]
+    reward_noise_rng: Option<Xoshiro256PlusPlus>,
 }
 
 const TRAINER_FORMAT: &str = "delayrl-trainer";
@@ -337,6 +368,8 @@ impl<A: OffPolicyLearner> Trainer<A> {
             evals: Vec::new(),
             metric_sums: MetricSums::default(),
             pending_features: VecDeque::new(),
+            reward_noise_rng: (cfg.reward_noise > 0.0)
+                .then(|| Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x0015_E4E5_ADDE_D000)),
         };
         let mut t = Trainer {
             spec: spec.clone(),
@@ -376,8 +409,10 @@ impl<A: OffPolicyLearner> Trainer<A> {
                     let zeros = vec![0.0; self.agent.columns().features.unwrap_or(0)];
                     for h in &released {
                         let a = coding.store(&h.action);
+                        let r =
+                            stored_reward(h.reward, &self.cfg, &mut self.state.reward_noise_rng);
                         self.replay
-                            .push(&hindsight_row(h, &a, (&zeros, &zeros), &self.cfg));
+                            .push(&hindsight_row(h, &a, r, (&zeros, &zeros), &self.cfg));
                     }
                     if self.agent.columns().features.is_some() {
                         let f = self.agent.features(&view);
@@ -455,8 +490,9 @@ impl<A: OffPolicyLearner> Trainer<A> {
                         }
                         _ => zeros,
                     };
+                    let r = stored_reward(h.reward, &self.cfg, &mut self.state.reward_noise_rng);
                     self.replay
-                        .push(&hindsight_row(h, &stored, (&f, &f_next), &self.cfg));
+                        .push(&hindsight_row(h, &stored, r, (&f, &f_next), &self.cfg));
                 }
                 (s.view, s.reward, s.terminated || s.truncated)
             }
@@ -466,7 +502,7 @@ impl<A: OffPolicyLearner> Trainer<A> {
                 self.replay.push(&Row {
                     state: &self.view.observed,
                     action: &stored,
-                    reward: (s.reward * self.cfg.reward_scale) as f32,
+                    reward: stored_reward(s.reward, &self.cfg, &mut self.state.reward_noise_rng),
                     next_state: &s.view.observed,
                     terminated: s.terminated || (self.cfg.truncation_as_terminal && s.truncated),
                     truncated: s.truncated,

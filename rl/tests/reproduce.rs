@@ -629,3 +629,52 @@ fn ars_lqr_reports_the_riccati_optimum_beside_the_learned_policy() {
             .contains("<svg")
     );
 }
+
+#[test]
+fn sunrise_gym_is_sac_against_sunrise_on_the_same_settings_clean_and_noisy() {
+    // the full grid: 3 tasks × {sac, sunrise-sac} × the reference's 4 seeds × {clean, noisy}
+    let r = rl::reproduce::reproduction("sunrise-gym").unwrap();
+    let opts = rl::reproduce::grid::GridOptions {
+        quick: false,
+        seeds: None,
+    };
+    let cells = (r.cells)(&opts).unwrap();
+    assert_eq!(cells.len(), 48);
+    let mut seeds: Vec<u64> = cells.iter().map(|c| c.config().unwrap().seed()).collect();
+    seeds.sort();
+    seeds.dedup();
+    assert_eq!(seeds, [1234, 2341, 3412, 4123]);
+    let find = |algo: &str, reward: &str| {
+        cells
+            .iter()
+            .map(|c| c.config().unwrap())
+            .find(|c| {
+                c.algo == algo
+                    && c.env == "hopper"
+                    && c.seed() == 1234
+                    && (c.trainer["reward_noise"].as_float() == Some(1.0)) == (reward == "noisy")
+            })
+            .unwrap_or_else(|| panic!("{algo} {reward}"))
+    };
+    let (sac, sunrise) = (find("sac", "clean"), find("sunrise-sac", "clean"));
+    assert_eq!(sac.total_steps(), 200_000);
+    // the two methods differ only in the ensemble: the same trainer, the same SAC settings
+    assert_eq!(sac.trainer, sunrise.trainer);
+    let mut without = sunrise.agent.clone();
+    let ens = without
+        .remove("ensemble")
+        .expect("SUNRISE's [agent.ensemble]");
+    assert_eq!(sac.agent, without);
+    assert_eq!(ens["members"].as_integer(), Some(5));
+    assert_eq!(sac.agent["actor_lr"].as_float(), Some(3e-4));
+    assert_eq!(sac.agent["policy_frequency"].as_integer(), Some(1));
+    // the noisy cells differ from the clean ones by the reward noise alone
+    let mut noisy = find("sunrise-sac", "noisy").trainer.clone();
+    assert_eq!(
+        noisy.remove("reward_noise").and_then(|v| v.as_float()),
+        Some(1.0)
+    );
+    let mut clean = sunrise.trainer.clone();
+    clean.remove("reward_noise");
+    assert_eq!(noisy, clean);
+}

@@ -366,3 +366,133 @@ fn sunrise_bpql_refuses_ucb_on_critics_that_read_the_true_state() {
     };
     assert!(SunriseSac::<Bpql>::for_env(&dims, SacConfig::default(), ok, 1).is_ok());
 }
+
+/// SUNRISE-DQN's UCB over discrete actions: argmax_a mean_i Q_i(x, a) + λ std_i Q_i(x, a)
+/// from the members as plain Q-networks; evaluation takes the mean's argmax.
+#[test]
+fn sunrise_dqn_ucb_picks_the_argmax_over_actions() {
+    use rl::algorithms::dqn::DqnConfig;
+    use rl::algorithms::sunrise_dqn::SunriseDqn;
+    let dims = agent_dims(&EnvSpec::parse("acrobot").unwrap()).unwrap();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(31);
+    let mut changed = 0;
+    for lambda in [0.3, 5.0] {
+        let cfg = DqnConfig {
+            hidden: vec![16],
+            dueling: true,
+            ..DqnConfig::default()
+        };
+        let ens = SunriseConfig {
+            members: 5,
+            ucb_lambda: lambda,
+            ..SunriseConfig::default()
+        };
+        let l = SunriseDqn::for_env(&dims, cfg, ens, 4).unwrap();
+        for _ in 0..50 {
+            let x: Vec<f32> = standard_normal::<f32>([6], &mut rng).data().to_vec();
+            let xt = Tensor::from_vec([1, 6], x.clone());
+            let q: Vec<Vec<f64>> = (0..5)
+                .map(|i| {
+                    l.q.member(i)
+                        .q_values(&xt)
+                        .iter()
+                        .map(|&v| v as f64)
+                        .collect()
+                })
+                .collect();
+            let score = |a: usize, lam: f64| {
+                let v: Vec<f64> = q.iter().map(|qi| qi[a]).collect();
+                let m = v.iter().sum::<f64>() / 5.0;
+                let sd = (v.iter().map(|u| (u - m).powi(2)).sum::<f64>() / 5.0).sqrt();
+                m + lam * sd
+            };
+            let best = |lam: f64| {
+                (0..3)
+                    .max_by(|&a, &b| score(a, lam).total_cmp(&score(b, lam)))
+                    .unwrap()
+            };
+            assert_eq!(l.ucb_action(&x, lambda), best(lambda));
+            assert_eq!(l.ucb_action(&x, 0.0), best(0.0));
+            changed += usize::from(best(lambda) != best(0.0));
+        }
+    }
+    assert!(changed > 0, "the std term never changed an action");
+}
+
+/// Each member's gradient norm is clipped on its own: a member with a huge gradient is scaled
+/// down to the bound while the others keep theirs bit for bit.
+#[test]
+fn ensemble_gradients_are_clipped_per_member() {
+    use autograd::{Graph, Param};
+    let w = Param::new(Tensor::from_vec(
+        [3, 2, 1],
+        vec![1.0f32, 1.0, 1.0, 1.0, 1.0, 1.0],
+    ));
+    let mut g = Graph::new();
+    let wv = g.param(&w);
+    // loss = Σ_i c_i Σ_j w_ij with c = (100, 0.1, 0.2): gradient c_i per member
+    let c = g.constant(Tensor::from_vec([3, 1, 1], vec![100.0, 0.1, 0.2]));
+    let p = g.mul(wv, c);
+    let loss = g.sum(p);
+    let mut grads = g.backward(loss);
+    let norms = grads.clip_norm_per_member(1.0, 3);
+    let expect = [100.0 * 2f32.sqrt(), 0.1 * 2f32.sqrt(), 0.2 * 2f32.sqrt()];
+    for (n, e) in norms.iter().zip(expect) {
+        assert!((n - e).abs() < 1e-4, "{norms:?}");
+    }
+    let gw = grads.of(&w).unwrap().data();
+    let clipped = (gw[0] * gw[0] + gw[1] * gw[1]).sqrt();
+    assert!((clipped - 1.0).abs() < 1e-4, "member 0's norm {clipped}");
+    assert_eq!(&gw[2..], &[0.1, 0.1, 0.2, 0.2]);
+}
+
+/// The members' products run on the rayon pool; each is the same single-threaded product
+/// whatever the thread count, so a seeded run learns the same bits on 1 and 2 threads.
+#[test]
+fn sunrise_learns_the_same_bits_on_one_and_two_threads() {
+    use nn::Module;
+    use rl::trainer::{OffPolicyConfig, Trainer};
+    let run = |threads: usize| -> Vec<f32> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let spec = EnvSpec::parse("pendulum:delay=2").unwrap();
+            let dims = agent_dims(&spec).unwrap();
+            let cfg = SacConfig {
+                hidden: vec![32, 32],
+                batch_size: 64,
+                ..SacConfig::default()
+            };
+            let learner =
+                SunriseSac::<Sac>::for_env(&dims, cfg, SunriseConfig::default(), 3).unwrap();
+            let loop_cfg = OffPolicyConfig {
+                total_steps: 800,
+                random_steps: 300,
+                update_after: 300,
+                eval_every: u64::MAX,
+                seed: 3,
+                ..OffPolicyConfig::default()
+            };
+            let mut t = Trainer::new(&spec, learner, &loop_cfg).unwrap();
+            use rl::learner::Learner;
+            t.run_until(800, &mut |_, _| Ok(())).unwrap();
+            let mut params = Vec::new();
+            t.agent
+                .actor
+                .visit(&mut |p| params.extend_from_slice(p.value.data()));
+            t.agent
+                .critic
+                .visit(&mut |p| params.extend_from_slice(p.value.data()));
+            params
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(
+        one.iter()
+            .zip(&two)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
+    assert_eq!(one.len(), two.len());
+}

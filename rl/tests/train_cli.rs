@@ -256,13 +256,15 @@ batch_size = 64
 #[test]
 fn sunrise_resume_is_bit_exact_with_masks_ucb_and_a_delay() {
     // SUNRISE over A-SAC: the replay's bootstrap masks and their RNG, every member's
-    // networks, optimisers and temperature, and UCB acting mid-episode must all come back
+    // networks, optimisers and temperature, UCB acting mid-episode and the noisy-reward
+    // stream (SUNRISE's ablation) must all come back
     resume_equals_uninterrupted(
         "resume_sunrise",
         r#"
 algo = "sunrise-a-sac"
 env = "pendulum:delay=2,max_steps=300"
 [trainer]
+reward_noise = 1.0
 random_steps = 500
 update_after = 1000
 eval_every = 1000

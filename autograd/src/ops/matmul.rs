@@ -106,4 +106,86 @@ impl<'a, T: Float> Graph<'a, T> {
             None => self.push_op(t, Op::Linear { x, w, b }, &[x, w]),
         }
     }
+
+    /// N fused linear layers at once (an ensemble): `x·W_i + b_i` for every member i, with
+    /// w `[N, d_in, d_out]`, b `[N, 1, d_out]`, x `[B, d_in]` (every member's input) or
+    /// `[N, B, d_in]` (member i's in slice i) -> `[N, B, d_out]`. One node; each member's
+    /// bias is added in its matmul's accumulate pass, as `linear` does.
+    #[track_caller]
+    pub fn ensemble_linear(&mut self, x: Var, w: Var, b: Option<Var>) -> Var {
+        let (sx, sw) = (self.shape(x), self.shape(w));
+        assert!(
+            sw.rank() == 3
+                && (sx.rank() == 2 || (sx.rank() == 3 && sx.dim(0) == sw.dim(0)))
+                && sx.last() == sw.dim(1),
+            "ensemble_linear: input {sx} vs weight {sw}: need w [N, d_in, d_out] and x \
+             [B, d_in] or [N, B, d_in]"
+        );
+        let (members, d_in, d_out) = (sw.dim(0), sw.dim(1), sw.dim(2));
+        if let Some(b) = b {
+            let sb = self.shape(b);
+            assert!(
+                sb.dims() == [members, 1, d_out],
+                "ensemble_linear: bias {sb} vs weight {sw}: bias must be [{members}, 1, {d_out}]"
+            );
+        }
+        let shared = sx.rank() == 2;
+        let rows = if shared { sx.dim(0) } else { sx.dim(1) };
+        let mut out = pool::take_for_overwrite(members * rows * d_out);
+        let (xd, wd) = (self.data(x), self.data(w));
+        let bd = b.map(|b| self.data(b));
+        let member = |i: usize, o: &mut [T]| {
+            if let Some(bd) = bd {
+                let bias = &bd[i * d_out..(i + 1) * d_out];
+                for row in o.chunks_exact_mut(d_out.max(1)) {
+                    crate::ops_support::copy_short(row, bias);
+                }
+            }
+            let xi = if shared {
+                xd
+            } else {
+                &xd[i * rows * d_in..(i + 1) * rows * d_in]
+            };
+            let wi = &wd[i * d_in * d_out..(i + 1) * d_in * d_out];
+            gemm(
+                o,
+                bd.is_some(),
+                MatOperand::new(xi, rows, d_in, false),
+                MatOperand::new(wi, d_in, d_out, false),
+                T::ONE,
+            );
+        };
+        for_each_member(&mut out, rows * d_out, rows * d_in * d_out, member);
+        let t = Tensor::from_vec([members, rows, d_out], out);
+        match b {
+            Some(bv) => self.push_op(t, Op::EnsembleLinear { x, w, b }, &[x, w, bv]),
+            None => self.push_op(t, Op::EnsembleLinear { x, w, b }, &[x, w]),
+        }
+    }
+}
+
+/// Members with at least this many multiply-adds (rows·d_in·d_out) each run on the rayon pool;
+/// smaller ones (acting on one state) one after another, where a task costs more than it saves.
+pub(crate) const MEMBER_PARALLEL_MIN: usize = 1 << 15;
+
+/// `f(i, chunk_i)` for every member's `chunk`-long slice of `dst`, in parallel when each has at
+/// least `MEMBER_PARALLEL_MIN` of `work` and rayon has threads; each call is the same
+/// computation either way.
+pub(crate) fn for_each_member<T: Float>(
+    dst: &mut [T],
+    chunk: usize,
+    work: usize,
+    f: impl Fn(usize, &mut [T]) + Sync,
+) {
+    use rayon::prelude::*;
+    if chunk == 0 {
+        return;
+    }
+    if work >= MEMBER_PARALLEL_MIN && dst.len() > chunk && rayon::current_num_threads() > 1 {
+        dst.par_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(i, c)| f(i, c));
+    } else {
+        dst.chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
+    }
 }

@@ -5,7 +5,7 @@ mod attention;
 mod elementwise;
 mod fused;
 mod index;
-mod matmul;
+pub(crate) mod matmul;
 mod reduce;
 
 pub(crate) mod elementwise_support {

@@ -12,5 +12,6 @@ pub mod dcac;
 pub mod dida;
 pub mod dqn;
 pub mod sac;
+pub mod sunrise_dqn;
 pub mod sunrise_sac;
 pub mod vdpo;

@@ -14,6 +14,7 @@ pub mod demo;
 pub mod grid;
 pub mod ib_thesis;
 pub mod report;
+pub mod sunrise;
 pub mod table;
 pub mod vdpo_dfbt;
 pub mod walkers;
@@ -97,6 +98,12 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         summary: "ARS over 100 seeds (V2-t on the hopper): percentiles of the final evaluation, median curve with percentile bands",
         cells: ars::seeds_cells,
         table: ars::seeds_table,
+    },
+    Reproduction {
+        name: "sunrise-gym",
+        summary: "the SUNRISE Table 1: SAC vs SUNRISE-SAC at 200k steps on hopper, walker2d, halfcheetah, and with noisy rewards r + N(0, 1)",
+        cells: sunrise::gym_cells,
+        table: sunrise::gym_table,
     },
     Reproduction {
         name: "dfbt-stochastic",

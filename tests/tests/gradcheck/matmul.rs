@@ -1,5 +1,6 @@
 //! Matmul (2-D, batched 3-D, a shared rank-2 side, all four transpose flags) and fused linear.
 
+use autograd::{Graph, Tensor};
 use delayrl_tests::{check_grad, rng, uniform};
 
 /// (lhs as stored, rhs as stored, ta, tb)
@@ -73,6 +74,66 @@ fn linear() {
                 |g, v| g.linear(v[0], v[1], None),
                 &[x, w],
             );
+        }
+    }
+}
+
+/// N linear layers in one op (ensembles): a shared input `[B, d_in]` (its gradient sums the
+/// members') and a per-member input `[N, B, d_in]`, with and without biases; and the result
+/// equals N separate `linear` calls.
+#[test]
+fn ensemble_linear() {
+    let cases: &[(&[usize], usize, usize, bool)] = &[
+        (&[3, 4], 2, 5, true),
+        (&[3, 4], 3, 2, false),
+        (&[2, 3, 4], 2, 5, true),
+        (&[3, 1, 2], 3, 1, true),
+    ];
+    for (i, &(sx, members, d_out, bias)) in cases.iter().enumerate() {
+        let mut r = rng(960 + i as u64);
+        let d_in = *sx.last().unwrap();
+        let x = uniform(&mut r, sx, -1.0, 1.0);
+        let w = uniform(&mut r, &[members, d_in, d_out], -1.0, 1.0);
+        let b = uniform(&mut r, &[members, 1, d_out], -1.0, 1.0);
+        let mut inputs = vec![x.clone(), w.clone()];
+        if bias {
+            inputs.push(b.clone());
+        }
+        check_grad(
+            "ensemble_linear",
+            |g, v| g.ensemble_linear(v[0], v[1], bias.then(|| v[2])),
+            &inputs,
+        );
+        // member m is `linear` with W_m, b_m on its input
+        let mut g = Graph::inference();
+        let (xv, wv, bv) = (
+            g.constant(x.clone()),
+            g.constant(w.clone()),
+            g.constant(b.clone()),
+        );
+        let y = g.ensemble_linear(xv, wv, bias.then_some(bv));
+        let rows = if sx.len() == 2 { sx[0] } else { sx[1] };
+        let slice = |t: &Tensor<f64>, m: usize, dims: [usize; 2]| {
+            let n = dims[0] * dims[1];
+            Tensor::from_vec(dims, t.data()[m * n..(m + 1) * n].to_vec())
+        };
+        for m in 0..members {
+            let xi = if sx.len() == 2 {
+                x.clone()
+            } else {
+                slice(&x, m, [rows, d_in])
+            };
+            let mut h = Graph::inference();
+            let (xv, wv) = (h.constant(xi), h.constant(slice(&w, m, [d_in, d_out])));
+            let bv = h.constant(Tensor::from_vec(
+                [d_out],
+                b.data()[m * d_out..(m + 1) * d_out].to_vec(),
+            ));
+            let yi = h.linear(xv, wv, bias.then_some(bv));
+            let got = &g.data(y)[m * rows * d_out..(m + 1) * rows * d_out];
+            for (a, e) in got.iter().zip(h.data(yi)) {
+                assert!((a - e).abs() < 1e-12, "member {m}: {a} vs {e}");
+            }
         }
     }
 }
