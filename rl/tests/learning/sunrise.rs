@@ -1,16 +1,23 @@
 //! SUNRISE (algorithms.md §5–6) through the CLI and its presets: SUNRISE-SAC on Pendulum,
 //! SUNRISE-DQN on CartPole.
 
-use super::{delayrl, final_eval, scratch};
+use std::process::Command;
 
+use super::{final_eval, scratch};
+
+/// One run on one rayon thread: the test binary already runs two tests side by side on CI's
+/// two cores, and a run's bits do not depend on its thread count (rl/tests/sunrise.rs).
 fn run(algo: &str, env: &str, seed: &str) -> f64 {
     let dir = scratch(&format!("{algo}_{env}_{seed}"));
-    delayrl(
-        &dir,
-        &[
+    let o = Command::new(env!("CARGO_BIN_EXE_delayrl"))
+        .current_dir(&dir)
+        .env("RAYON_NUM_THREADS", "1")
+        .args([
             "train", "--algo", algo, "--env", env, "--seed", seed, "--quiet", "--out", "run",
-        ],
-    );
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     final_eval(&dir.join("run"))
 }
 
