@@ -296,9 +296,7 @@ impl Dataset {
         f.insert("terminals", RawTensor::flags(&self.terminals));
         f.insert("timeouts", RawTensor::flags(&self.timeouts));
         f.insert("episode_starts", RawTensor::flags(&self.episode_starts));
-        let checksum = ARRAYS.iter().fold(0u32, |c, name| {
-            crc32(c, &f.get(name).expect("inserted").bytes)
-        });
+        let checksum = Self::checksum_of(&f);
         f.set_meta("format", DATASET_FORMAT);
         f.set_meta("version", DATASET_VERSION);
         f.set_meta("env", self.info.env.clone());
@@ -313,6 +311,17 @@ impl Dataset {
         }
         f.set_meta("checksum", format!("{checksum:08x}"));
         f
+    }
+
+    fn checksum_of(f: &TensorFile) -> u32 {
+        ARRAYS.iter().fold(0u32, |c, name| {
+            crc32(c, &f.get(name).expect("inserted").bytes)
+        })
+    }
+
+    /// The CRC-32 of the arrays (the `checksum` a saved file records).
+    pub fn checksum(&self) -> u32 {
+        Self::checksum_of(&self.tensor_file())
     }
 
     /// Writes the dataset to `path` atomically (checked first: nothing invalid is written).

@@ -104,6 +104,12 @@ pub trait OffPolicyLearner: Policy {
     fn features(&mut self, _view: &AgentView) -> Vec<f32> {
         Vec::new()
     }
+    /// `features` of many views at once (the offline loop computes a whole dataset's):
+    /// learners whose features come from a network batch them; the result must equal
+    /// `features` view by view.
+    fn features_batch(&mut self, views: &[AgentView]) -> Vec<Vec<f32>> {
+        views.iter().map(|v| self.features(v)).collect()
+    }
     /// Called after every env step (hard target copies and the like); `episode_ended` after
     /// the step that ended an episode (`clock.episode` already counts it).
     fn after_step(&mut self, _clock: Clock, _episode_ended: bool) {}
@@ -163,6 +169,9 @@ impl<T: OffPolicyLearner + ?Sized> OffPolicyLearner for Box<T> {
     }
     fn features(&mut self, view: &AgentView) -> Vec<f32> {
         (**self).features(view)
+    }
+    fn features_batch(&mut self, views: &[AgentView]) -> Vec<Vec<f32>> {
+        (**self).features_batch(views)
     }
     fn after_step(&mut self, clock: Clock, episode_ended: bool) {
         (**self).after_step(clock, episode_ended)
@@ -375,6 +384,11 @@ pub trait Learner {
     /// The firewall mode that produced the numbers: "on", or the privileged protocol's name.
     fn firewall(&self) -> String {
         "on".into()
+    }
+    /// A return as a normalised score, where the run has references for one (an offline
+    /// run's dataset records D4RL's random and expert returns, §0.3).
+    fn normalised_score(&self, _ret: f64) -> Option<f64> {
+        None
     }
 }
 

@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod demo;
 pub mod error;
 pub mod learner;
+pub mod offline;
 pub mod plot;
 pub mod registry;
 pub mod render;

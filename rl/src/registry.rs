@@ -122,7 +122,29 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::sunrise_dqn::SUNRISE_DQN,
     &crate::algorithms::sunrise_dqn::SUNRISE_DDQN,
     &crate::algorithms::sunrise_dqn::SUNRISE_A_DQN,
+    &crate::algorithms::bc::BC,
+    &crate::algorithms::bc::AUG_BC,
+    &crate::algorithms::bc::BELIEF_BC,
+    &crate::algorithms::cql::CQL,
+    &crate::algorithms::cql::AUG_CQL,
+    &crate::algorithms::cql::BELIEF_CQL,
+    &crate::algorithms::iql::IQL,
+    &crate::algorithms::iql::AUG_IQL,
+    &crate::algorithms::iql::BELIEF_IQL,
+    &crate::algorithms::dtcorl::DTCORL,
 ];
+
+/// The algorithms that learn from a dataset (their `[trainer]` is the offline loop's).
+pub fn offline_algorithms() -> Vec<&'static str> {
+    ALGORITHMS
+        .iter()
+        .filter(|a| {
+            (a.resolve)(&Table::new(), &Table::new())
+                .is_ok_and(|(trainer, _)| trainer.contains_key("dataset"))
+        })
+        .map(|a| a.name)
+        .collect()
+}
 
 /// The registered algorithm `name`, or an error listing them.
 pub fn algorithm(name: &str) -> Result<&'static Algorithm, RlError> {
@@ -288,6 +310,18 @@ pub fn ensemble_of(kind: &str, base: &str) -> Result<&'static Algorithm, RlError
                 bases.join(", ")
             ))
         })
+}
+
+/// The method whose presets an algorithm starts from: an ensemble version's base
+/// (`sunrise-bpql` -> `bpql`) or an offline learner's input variant's (`aug-cql`,
+/// `belief-cql` -> `cql`).
+pub fn preset_base(name: &str) -> Option<&'static Algorithm> {
+    ensemble_base(name).or_else(|| {
+        let base = ["aug-", "belief-"]
+            .iter()
+            .find_map(|p| name.strip_prefix(p))?;
+        ALGORITHMS.iter().copied().find(|a| a.name == base)
+    })
 }
 
 /// The base method of an ensemble version (`sunrise-bpql` -> `bpql`), if `name` is one.

@@ -48,8 +48,8 @@ impl RunConfig {
 
     /// The settings of `algo` on `env`: the config types' defaults, then the algorithm's
     /// `default.toml` preset and its preset for the env's base name (rl/presets/), resolved.
-    /// An ensemble version (`sunrise-bpql`) layers base default < own default < base env
-    /// preset < own env preset.
+    /// An ensemble version (`sunrise-bpql`) or an offline input variant (`aug-cql`) layers
+    /// base default < own default < base env preset < own env preset.
     pub fn preset(algo: &str, env: &str) -> Result<Self, RlError> {
         let entry = algorithm(algo)?;
         let spec = EnvSpec::parse(env)?;
@@ -61,7 +61,7 @@ impl RunConfig {
         };
         // an ensemble version (sunrise-bpql) starts from its base's presets (bpql's); the
         // env presets come after both defaults, as the more specific
-        let owners: Vec<&str> = crate::registry::ensemble_base(entry.name)
+        let owners: Vec<&str> = crate::registry::preset_base(entry.name)
             .into_iter()
             .chain([entry])
             .map(|a| a.name)
@@ -300,6 +300,10 @@ pub struct Summary {
     /// delay, for comparison with `final_eval_mean`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimal_return: Option<f64>,
+    /// The final evaluation as D4RL's normalised score, for offline runs whose dataset
+    /// records the random and expert returns (§0.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_normalised_score: Option<f64>,
     pub final_eval_median: f64,
     pub final_eval_std: f64,
     pub final_eval_min: f64,
@@ -681,6 +685,7 @@ pub fn execute_with(
                 None
             }
         },
+        final_normalised_score: learner.normalised_score(last.mean),
         final_eval_median: last.median,
         final_eval_std: last.std,
         final_eval_min: last.min,

@@ -395,6 +395,49 @@ impl Belief {
         self.norm.invert(&z)
     }
 
+    /// `current_state` of many views, batched (chunks of 512). The model is causal, so
+    /// each view's real actions are padded with zeros to the longest count in its chunk and
+    /// its forecast is read at its own last position: what the padding adds cannot reach it.
+    pub fn current_states(&self, views: &[AgentView]) -> Vec<Vec<f32>> {
+        let (sd, ad) = (self.cfg.state_dim, self.cfg.action_dim);
+        let mut out = Vec::with_capacity(views.len());
+        for chunk in views.chunks(512) {
+            let inputs: Vec<(&[f32], &[f32])> = chunk.iter().map(|v| view_input(v, ad)).collect();
+            let t_max = inputs.iter().map(|(_, a)| a.len() / ad).max().unwrap_or(0);
+            assert!(
+                t_max <= self.cfg.delay,
+                "belief: {t_max} actions in flight, the model forecasts at most {}",
+                self.cfg.delay
+            );
+            if t_max == 0 {
+                out.extend(inputs.iter().map(|(s, _)| s.to_vec()));
+                continue;
+            }
+            let b = chunk.len();
+            let mut s0 = Vec::with_capacity(b * sd);
+            let mut actions = vec![0.0f32; b * t_max * ad];
+            for (i, (s, a)) in inputs.iter().enumerate() {
+                self.norm.apply(s, &mut s0);
+                actions[i * t_max * ad..i * t_max * ad + a.len()].copy_from_slice(a);
+            }
+            let mut g = Graph::inference();
+            let s0 = g.constant(Tensor::from_vec([b, sd], s0));
+            let a = g.constant(Tensor::from_vec([b, t_max, ad], actions));
+            let pred = self.model.forecast(&mut g, s0, a, None);
+            let p = g.data(pred);
+            for (i, (s, a)) in inputs.iter().enumerate() {
+                let t = a.len() / ad;
+                if t == 0 {
+                    out.push(s.to_vec());
+                } else {
+                    let at = (i * t_max + t - 1) * sd;
+                    out.push(self.norm.invert(&p[at..at + sd]));
+                }
+            }
+        }
+        out
+    }
+
     /// Normalised forecasts of a batch of windows (evaluation mode).
     pub fn forecast_windows(&self, w: &Windows) -> Tensor {
         let mut g = Graph::inference();
@@ -523,7 +566,7 @@ pub struct ForecastError {
 }
 
 /// Splits `data`'s window starts into training and held-out ones by episode.
-fn split(data: &Dataset, holdout_every: usize) -> (Vec<usize>, Vec<usize>) {
+pub fn split(data: &Dataset, holdout_every: usize) -> (Vec<usize>, Vec<usize>) {
     let episodes = data.episodes();
     let mut train = Vec::new();
     let mut held = Vec::new();

@@ -176,11 +176,19 @@ struct TrainArgs {
     /// bpql into sunrise-sac, sunrise-a-sac, sunrise-bpql (its settings: [agent.ensemble]).
     #[arg(long)]
     ensemble: Option<String>,
-    /// Total environment steps.
+    /// Total environment steps (offline algorithms: gradient steps).
     #[arg(long)]
     steps: Option<u64>,
     #[arg(long)]
     seed: Option<u64>,
+    /// Offline algorithms (bc, cql, iql, their aug-/belief- versions, dtcorl): the dataset
+    /// to learn from (`delayrl dataset make`); sets `trainer.dataset`.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Belief-based learners (belief-*, dtcorl, dfbt-sac, d-sac): the belief model file
+    /// (`delayrl belief train`); sets `agent.belief`.
+    #[arg(long)]
+    belief: Option<PathBuf>,
     /// TOML file with `algo`, `env`, `[trainer]` and `[agent]` settings (over the presets;
     /// flags win over the file). A run's own config.toml is such a file.
     #[arg(long)]
@@ -404,6 +412,25 @@ fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
     }
     if let Some(s) = a.seed {
         cfg.set_seed(s);
+    }
+    if let Some(path) = &a.dataset {
+        if !cfg.trainer.contains_key("dataset") {
+            return Err(RlError::config(format!(
+                "--dataset: {} learns online, from its env (the offline algorithms: {})",
+                cfg.algo,
+                rl::registry::offline_algorithms().join(", ")
+            )));
+        }
+        cfg.set_trainer("dataset", path.display().to_string());
+    }
+    if let Some(path) = &a.belief {
+        if !cfg.agent.contains_key("belief") {
+            return Err(RlError::config(format!(
+                "--belief: {} reads no belief model",
+                cfg.algo
+            )));
+        }
+        cfg.set_agent("belief", path.display().to_string());
     }
     cfg.resolve()?;
     Ok((

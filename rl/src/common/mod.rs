@@ -2,6 +2,7 @@
 //! family's Q-networks, TD losses and schedules.
 
 pub mod ensemble;
+pub mod offline;
 pub mod q;
 pub mod sac;
 pub mod sunrise;

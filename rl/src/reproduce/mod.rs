@@ -11,6 +11,7 @@ pub mod adrl;
 pub mod ars;
 pub mod belief_models;
 pub mod demo;
+pub mod dtcorl;
 pub mod grid;
 pub mod ib_thesis;
 pub mod report;
@@ -104,6 +105,18 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         summary: "the SUNRISE Table 1: SAC vs SUNRISE-SAC at 200k steps on hopper, walker2d, halfcheetah, and with noisy rewards r + N(0, 1)",
         cells: sunrise::gym_cells,
         table: sunrise::gym_table,
+    },
+    Reproduction {
+        name: "dtcorl-mujoco",
+        summary: "the DT-CORL Table 2: IQL, CQL, Belief-IQL, Belief-CQL, DT-CORL × walkers × our medium / medium-expert / medium-replay / expert datasets × Δ 4/8/16 and U(1, k), normalised scores, with the datasets and beliefs as cells",
+        cells: dtcorl::mujoco_cells,
+        table: dtcorl::mujoco_table,
+    },
+    Reproduction {
+        name: "dtcorl-data",
+        summary: "the DT-CORL Table 4: DT-CORL, Belief-CQL, Aug-CQL with 25/50/75/100 % of halfcheetah-medium, Δ = 8",
+        cells: dtcorl::data_cells,
+        table: dtcorl::data_table,
     },
     Reproduction {
         name: "dfbt-stochastic",

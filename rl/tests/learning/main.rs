@@ -14,6 +14,8 @@ mod belief;
 mod classic;
 /// The delayed-RL family of part 1: A-SAC, BPQL, AD-SAC, DC/AC, DIDA, A-DQN, AD-DQN.
 mod delayed;
+/// The offline learners and DT-CORL (algorithms.md §15).
+mod offline;
 /// SUNRISE-SAC and SUNRISE-DQN (algorithms.md §5–6).
 mod sunrise;
 

@@ -12,6 +12,7 @@ mod index;
 mod layers;
 mod losses;
 mod matmul;
+mod offline;
 mod property;
 mod reduce;
 mod structural;

@@ -1,0 +1,515 @@
+//! DT-CORL v1 (Zhan et al., arXiv 2506.00131v1; algorithms.md §15): learn a delay-robust
+//! policy from a **delay-free** dataset, knowing the deployment delay Δ.
+//!
+//! ```text
+//! given     a pretrained transformer belief b (`delayrl belief train` on the dataset)
+//! pool      synthetic transitions (ŝ_i, a_i, r_i, ŝ_{i+1}) from b run on dataset windows:
+//!           ŝ_0 = s_k (true), ŝ_1..ŝ_Δ = b(s_k, a_k..a_{k+Δ−1}), one per step inside the window
+//! loop      every gradient step, one CQL-SAC update (cql.rs, α fixed, no entropy in the
+//!           backup) on the mixed batch  [256 real (s, a, r, s′)  ;  256 synthetic from the pool]
+//!           every `regenerate_every` steps: `regeneration_windows` more windows into the pool,
+//!           and — until `belief_train_until` — `belief_steps` more steps of the belief's own
+//!           loss (masked MSE of its Δ forecasts) on dataset windows
+//! act       on ŝ_t = b(x_t), the belief's forecast of the current state from the view
+//! ```
+//!
+//! The critic and actor thus learn on the states the belief produces as well as on true
+//! ones, so the policy meets at deployment the kind of input it trained on. States are
+//! normalised by the dataset's statistics (the belief's forecasts too) before the networks.
+//!
+//! The reference's v1 code gets the CQL log-sum-exp wrong (§20 row 8); `CqlCore` computes it
+//! as intended. v2 (the belief trained jointly with the constrained actor-critic) is not
+//! implemented: `variant = "v2"` is refused with that message.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use autograd::{Graph, Tensor};
+use envs::{Action, AgentView};
+use nn::optim::{Adam, AdamConfig, Optimizer};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{Rng, RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::RlError;
+use crate::algorithms::cql::{CqlConfig, CqlCore};
+use crate::belief::{self, Belief, BeliefKind};
+use crate::common::offline::StateNorm;
+use crate::common::{load_opt, save_opt};
+use crate::dataset::Dataset;
+use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
+use crate::offline::OfflineData;
+use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, Validate};
+use crate::replay::{ActionCoding, Batch, Columns, Replay};
+use crate::trainer::EnvDims;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DtCorlConfig {
+    /// "v1" (implemented) or "v2" (refused: not implemented).
+    pub variant: String,
+    /// The CQL-SAC core (v1: α fixed at 0.2, α_cql 1 on the mixed batch).
+    pub cql: CqlConfig,
+    /// Synthetic transitions per update, beside `cql.batch_size` real ones.
+    pub synthetic_batch: usize,
+    /// Every this many updates, regenerate ...
+    pub regenerate_every: u64,
+    /// ... this many more belief windows into the pool (also the pool's first fill).
+    pub regeneration_windows: usize,
+    /// The pool keeps at most this many transitions (oldest dropped).
+    pub pool_capacity: usize,
+    /// Belief steps per regeneration (0: one pass over the dataset at `belief_batch`) ...
+    pub belief_steps: usize,
+    /// ... until this update (then the belief is frozen).
+    pub belief_train_until: u64,
+    pub belief_lr: f64,
+    pub belief_batch: usize,
+    /// Every this-th episode of the dataset is held out: the belief's error is measured
+    /// there (the `belief_mse` metric) and it never trains on them.
+    pub holdout_every: usize,
+    /// Held-out windows the error is measured on.
+    pub eval_windows: usize,
+}
+
+impl Default for DtCorlConfig {
+    fn default() -> Self {
+        let cql = CqlConfig {
+            autotune: false,
+            initial_alpha: 0.2,
+            backup_entropy: false,
+            cql_alpha: 1.0,
+            ..CqlConfig::default()
+        };
+        DtCorlConfig {
+            variant: "v1".into(),
+            cql,
+            synthetic_batch: 256,
+            regenerate_every: 1_000,
+            regeneration_windows: 1_000,
+            pool_capacity: 1_000_000,
+            belief_steps: 0,
+            belief_train_until: 100_000,
+            belief_lr: 3e-4,
+            belief_batch: 256,
+            holdout_every: 10,
+            eval_windows: 500,
+        }
+    }
+}
+
+impl Validate for DtCorlConfig {
+    fn validate(&self) -> Result<(), RlError> {
+        let bad = |k: &str, m: String| Err(RlError::config(format!("agent.{k}: {m}")));
+        match self.variant.as_str() {
+            "v1" => {}
+            "v2" => {
+                return bad(
+                    "variant",
+                    "\"v2\" (the belief trained jointly with the actor-critic) is not implemented yet; use \"v1\"".into(),
+                );
+            }
+            other => return bad("variant", format!("\"{other}\": \"v1\" or \"v2\"")),
+        }
+        self.cql
+            .validate()
+            .map_err(|e| RlError::config(e.to_string().replace("agent.", "agent.cql.")))?;
+        for (k, v) in [
+            ("synthetic_batch", self.synthetic_batch),
+            ("regeneration_windows", self.regeneration_windows),
+            ("pool_capacity", self.pool_capacity),
+            ("belief_batch", self.belief_batch),
+            ("eval_windows", self.eval_windows),
+        ] {
+            if v == 0 {
+                return bad(k, "must be >= 1".into());
+            }
+        }
+        if self.regenerate_every == 0 {
+            return bad("regenerate_every", "must be >= 1".into());
+        }
+        if self.holdout_every < 2 {
+            return bad(
+                "holdout_every",
+                "must be >= 2 (1 would hold out every episode)".into(),
+            );
+        }
+        if !(self.belief_lr > 0.0 && self.belief_lr.is_finite()) {
+            return bad("belief_lr", "must be a positive number".into());
+        }
+        Ok(())
+    }
+}
+
+/// The synthetic transitions, struct-of-arrays (states normalised by the dataset's
+/// statistics), a ring of at most `capacity` rows.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Pool {
+    pub states: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub next_states: Vec<f32>,
+    pub dones: Vec<bool>,
+    /// Where the next row goes once full.
+    next: usize,
+}
+
+impl Pool {
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+    #[allow(clippy::too_many_arguments)]
+    fn push(&mut self, s: &[f32], a: &[f32], r: f32, s2: &[f32], d: bool, capacity: usize) {
+        if self.len() < capacity {
+            self.states.extend_from_slice(s);
+            self.actions.extend_from_slice(a);
+            self.rewards.push(r);
+            self.next_states.extend_from_slice(s2);
+            self.dones.push(d);
+        } else {
+            let (i, sd, ad) = (self.next, s.len(), a.len());
+            self.states[i * sd..(i + 1) * sd].copy_from_slice(s);
+            self.actions[i * ad..(i + 1) * ad].copy_from_slice(a);
+            self.rewards[i] = r;
+            self.next_states[i * sd..(i + 1) * sd].copy_from_slice(s2);
+            self.dones[i] = d;
+            self.next = (self.next + 1) % capacity;
+        }
+    }
+}
+
+pub struct DtCorl {
+    pub cfg: DtCorlConfig,
+    pub belief: Belief,
+    pub belief_opt: Adam,
+    pub core: CqlCore,
+    pub pool: Pool,
+    norm: StateNorm,
+    data: Arc<OfflineData>,
+    /// Window starts the belief trains and generates on, and the held-out ones.
+    train_starts: Vec<usize>,
+    heldout: belief::Windows,
+    delay: usize,
+    gamma: f32,
+    belief_mse: Option<f64>,
+}
+
+impl DtCorl {
+    pub fn new(
+        dims: &EnvDims,
+        cfg: DtCorlConfig,
+        belief: Belief,
+        data: Arc<OfflineData>,
+        delay: usize,
+        seed: u64,
+    ) -> Result<Self, RlError> {
+        let (low, high) = crate::algorithms::sac::SacConfig::action_box(dims, "dtcorl")?;
+        if belief.cfg.kind != BeliefKind::Transformer {
+            return Err(RlError::config(format!(
+                "agent.belief: dtcorl uses a transformer belief, this one is {}",
+                belief.cfg.kind.name()
+            )));
+        }
+        let d = &data.data;
+        let (train_starts, held) = belief::split(d, cfg.holdout_every);
+        if train_starts.is_empty() || held.is_empty() {
+            return Err(RlError::config(format!(
+                "--dataset: its {} episodes leave no training or no held-out episode (agent.holdout_every = {})",
+                d.episodes().len(),
+                cfg.holdout_every
+            )));
+        }
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let picks: Vec<usize> = (0..cfg.eval_windows)
+            .map(|_| held[rng.random_range(0..held.len())])
+            .collect();
+        let heldout = belief::windows(d, &belief.norm, &picks, belief.cfg.delay);
+        let core = CqlCore::new(dims.state_dim, &low, &high, cfg.cql.clone(), &mut rng);
+        let mut out = DtCorl {
+            belief_opt: Adam::new(&belief.model, AdamConfig::lr(cfg.belief_lr)),
+            gamma: cfg.cql.gamma as f32,
+            norm: StateNorm {
+                mean: data.state_mean.clone(),
+                std: data.state_std.clone(),
+            },
+            cfg,
+            belief,
+            core,
+            pool: Pool::default(),
+            data,
+            train_starts,
+            heldout,
+            delay,
+            belief_mse: None,
+        };
+        // the pool's first fill, from its own stream (the loop's starts after it)
+        out.regenerate(&mut rng);
+        Ok(out)
+    }
+
+    fn normalised(&self, s: &[f32]) -> Vec<f32> {
+        s.iter()
+            .zip(&self.norm.mean)
+            .zip(&self.norm.std)
+            .map(|((v, m), d)| (v - m) / d)
+            .collect()
+    }
+
+    /// `regeneration_windows` windows of Δ steps from random training starts, forecast by
+    /// the belief; every step inside a window becomes a synthetic transition.
+    fn regenerate(&mut self, rng: &mut impl Rng) {
+        let d = &self.data.data;
+        let starts: Vec<usize> = (0..self.cfg.regeneration_windows)
+            .map(|_| self.train_starts[rng.random_range(0..self.train_starts.len())])
+            .collect();
+        let w = belief::windows::<f32>(d, &self.belief.norm, &starts, self.delay);
+        let pred = self.belief.forecast_windows(&w);
+        let (sd, ad, delay) = (d.obs_dim, d.act_dim, self.delay);
+        let p = pred.data();
+        for (k, &i) in starts.iter().enumerate() {
+            // ŝ_0 is the true s_i; ŝ_m (m ≥ 1) the forecast at position m − 1
+            let state_at = |m: usize| -> Vec<f32> {
+                if m == 0 {
+                    d.observation(i).to_vec()
+                } else {
+                    let at = (k * delay + m - 1) * sd;
+                    self.belief.norm.invert(&p[at..at + sd])
+                }
+            };
+            for m in 0..w.lengths[k] {
+                let row = i + m;
+                let (s, s2) = (
+                    self.normalised(&state_at(m)),
+                    self.normalised(&state_at(m + 1)),
+                );
+                self.pool.push(
+                    &s,
+                    &d.actions[row * ad..(row + 1) * ad],
+                    d.rewards[row],
+                    &s2,
+                    d.terminals[row],
+                    self.cfg.pool_capacity,
+                );
+            }
+        }
+    }
+
+    /// `steps` steps of the belief's own loss on training windows; returns the held-out MSE.
+    fn train_belief(&mut self, steps: usize, rng: &mut Xoshiro256PlusPlus) -> f64 {
+        let d = &self.data.data;
+        for _ in 0..steps {
+            let picks: Vec<usize> = (0..self.cfg.belief_batch)
+                .map(|_| self.train_starts[rng.random_range(0..self.train_starts.len())])
+                .collect();
+            let batch = belief::windows::<f32>(d, &self.belief.norm, &picks, self.belief.cfg.delay);
+            let grads = {
+                let mut g = Graph::new();
+                let loss = self.belief.model.loss(&mut g, &batch, Some(rng));
+                g.backward(loss)
+            };
+            self.belief_opt.step(&mut self.belief.model, &grads);
+        }
+        belief::forecast_error(&self.belief, &self.heldout, 0).model
+    }
+
+    /// The mixed batch: the real rows' normalised (s, s′) stacked over the pool's samples.
+    fn mixed(&self, real: &Batch, rng: &mut impl Rng) -> (Batch, Tensor, Tensor) {
+        let (sd, ad) = (self.data.data.obs_dim, self.data.data.act_dim);
+        let (nr, ns) = (real.len(), self.cfg.synthetic_batch);
+        let norm_rows = |t: &Tensor| -> Vec<f32> {
+            t.data()
+                .chunks_exact(sd)
+                .flat_map(|r| self.normalised(r))
+                .collect()
+        };
+        let mut x = norm_rows(real.state());
+        let mut x2 = norm_rows(real.next_state());
+        let mut actions = real.actions.data().to_vec();
+        let mut rewards = real.rewards.data().to_vec();
+        let mut dones = real.dones.data().to_vec();
+        let mut discounts = real.discounts.data().to_vec();
+        for _ in 0..ns {
+            let j = rng.random_range(0..self.pool.len());
+            x.extend_from_slice(&self.pool.states[j * sd..(j + 1) * sd]);
+            x2.extend_from_slice(&self.pool.next_states[j * sd..(j + 1) * sd]);
+            actions.extend_from_slice(&self.pool.actions[j * ad..(j + 1) * ad]);
+            rewards.push(self.pool.rewards[j]);
+            dones.push(if self.pool.dones[j] { 1.0 } else { 0.0 });
+            discounts.push(self.gamma);
+        }
+        let n = nr + ns;
+        // the synthetic rows have no replay slot (nothing writes priorities back)
+        let mut slots = real.slots.clone();
+        slots.resize(n, usize::MAX);
+        let batch = Batch {
+            slots,
+            actions: Tensor::from_vec([n, ad], actions),
+            rewards: Tensor::from_vec([n, 1], rewards),
+            dones: Tensor::from_vec([n, 1], dones),
+            discounts: Tensor::from_vec([n, 1], discounts),
+            weights: None,
+            view: None,
+            next_view: None,
+            state: None,
+            next_state: None,
+            aux_view: None,
+            next_aux_view: None,
+            delays: None,
+            next_delays: None,
+            masks: None,
+            features: None,
+            next_features: None,
+            unseen_states: None,
+            unseen_counts: None,
+        };
+        (
+            batch,
+            Tensor::from_vec([n, sd], x),
+            Tensor::from_vec([n, sd], x2),
+        )
+    }
+}
+
+impl Policy for DtCorl {
+    fn act(
+        &mut self,
+        view: &AgentView,
+        mode: Mode,
+        _: Clock,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Action {
+        let s_hat = self.belief.current_state(view);
+        let x = self.normalised(&s_hat);
+        Action::F32(self.core.act(&x, mode == Mode::Explore, rng))
+    }
+}
+
+impl OffPolicyLearner for DtCorl {
+    fn columns(&self) -> Columns {
+        Columns {
+            state: true,
+            ..Columns::default()
+        }
+    }
+    fn action_coding(&self) -> ActionCoding {
+        ActionCoding::Continuous {
+            dim: self.core.low.len(),
+        }
+    }
+    fn gamma(&self) -> f64 {
+        self.cfg.cql.gamma
+    }
+    fn batch_size(&self) -> usize {
+        self.cfg.cql.batch_size
+    }
+    fn learn(&mut self, _: &Batch, _: UpdateContext, _: &mut Xoshiro256PlusPlus) -> Vec<f64> {
+        unreachable!("DT-CORL samples its own mixed batches (update)")
+    }
+    fn update(&mut self, replay: &mut Replay, ctx: UpdateContext, rng: &mut Xoshiro256PlusPlus) {
+        if ctx.update > 0 && ctx.update.is_multiple_of(self.cfg.regenerate_every) {
+            if ctx.update <= self.cfg.belief_train_until {
+                let steps = match self.cfg.belief_steps {
+                    0 => self.train_starts.len().div_ceil(self.cfg.belief_batch),
+                    n => n,
+                };
+                self.belief_mse = Some(self.train_belief(steps, rng));
+            }
+            self.regenerate(rng);
+        }
+        let real = replay.sample(self.cfg.cql.batch_size, rng);
+        let (batch, x, x2) = self.mixed(&real, rng);
+        self.core.update(&batch, &x, &x2, rng);
+    }
+    fn metrics(&self, _: Clock) -> Vec<(&'static str, f64)> {
+        let mut m = self.core.metrics();
+        m.push(("pool_size", self.pool.len() as f64));
+        if let Some(e) = self.belief_mse {
+            m.push(("belief_mse", e));
+        }
+        m
+    }
+    fn save(&self, dir: &Path) -> Result<(), RlError> {
+        self.core.save(dir, "")?;
+        self.belief.save(&dir.join("belief.safetensors"), &[])?;
+        save_opt(dir, "belief_opt", &self.belief_opt)?;
+        crate::checkpoint::save_json(&self.norm, &dir.join("state_norm.json"))?;
+        crate::checkpoint::save_json(
+            &(self.pool.next, self.belief_mse),
+            &dir.join("pool_state.json"),
+        )?;
+        pool_dataset(&self.pool, self.data.data.obs_dim, self.data.data.act_dim)
+            .save(&dir.join("pool.safetensors"))
+    }
+    fn load(&mut self, dir: &Path) -> Result<(), RlError> {
+        self.core.load(dir, "")?;
+        self.belief = Belief::load(&dir.join("belief.safetensors"))?;
+        self.belief_opt = load_opt(dir, "belief_opt", &self.belief.model)?;
+        self.norm = crate::checkpoint::load_json(&dir.join("state_norm.json"))?;
+        let (next, mse): (usize, Option<f64>) =
+            crate::checkpoint::load_json(&dir.join("pool_state.json"))?;
+        let p = Dataset::load(&dir.join("pool.safetensors"))?;
+        self.pool = Pool {
+            states: p.observations,
+            actions: p.actions,
+            rewards: p.rewards,
+            next_states: p.next_observations,
+            dones: p.terminals,
+            next,
+        };
+        self.belief_mse = mse;
+        Ok(())
+    }
+}
+
+/// The pool in the dataset file format (each transition its own episode), for checkpoints.
+fn pool_dataset(pool: &Pool, sd: usize, ad: usize) -> Dataset {
+    let mut d = Dataset::new(sd, ad, Default::default());
+    d.info.kind = "dtcorl-pool".into();
+    for i in 0..pool.len() {
+        d.push(
+            &pool.states[i * sd..(i + 1) * sd],
+            &pool.actions[i * ad..(i + 1) * ad],
+            pool.rewards[i],
+            &pool.next_states[i * sd..(i + 1) * sd],
+            pool.dones[i],
+            !pool.dones[i],
+            true,
+        );
+    }
+    d
+}
+
+fn build(
+    spec: &envs::EnvSpec,
+    trainer: &toml::Table,
+    agent: &toml::Table,
+) -> Result<Box<dyn crate::learner::Learner>, RlError> {
+    let dims = crate::trainer::agent_dims(spec)?;
+    let belief = crate::common::offline::load_belief(agent, spec, &dims, "dtcorl")?;
+    let mut own = agent.clone();
+    own.remove("belief");
+    let delay = spec.delay.obs_delay;
+    crate::offline::build(spec, trainer, &own, |dims, c: DtCorlConfig, data, cfg| {
+        Ok(Box::new(DtCorl::new(
+            dims,
+            c,
+            belief,
+            data.clone(),
+            delay,
+            cfg.seed ^ 0x0D7C_0E10,
+        )?))
+    })
+}
+
+pub static DTCORL: Algorithm = Algorithm {
+    name: "dtcorl",
+    paper: "Zhan et al. 2025, DT-CORL: delay-transformer belief, policy-constrained offline RL (v1; algorithms.md §15)",
+    summary: "offline (--dataset): CQL-SAC on real + belief-generated transitions, acting on the belief's ŝ_t",
+    actions: Actions::Continuous,
+    delays: CONSTANT_DELAYED,
+    envs: &[],
+    resolve: crate::common::offline::resolve::<DtCorlConfig, true>,
+    build,
+};
