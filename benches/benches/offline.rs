@@ -10,10 +10,10 @@
 //! - `iql_update`: `Iql::update`: V, twin Q and the policy 2 × 256, τ_e 0.7, β 3, cosine
 //!   actor rate.
 //! - `bc_update`: `Bc`'s regression step, 2 × 256.
-//! - `cql_gemm_floor`: the critic's GEMMs of one CQL update alone (faer, the same shapes:
-//!   forward, weight gradients and input gradients of both critics at 7,936 rows, and the
-//!   actor's at 2 × 2,560 + 256 rows): the floor no engine doing this update's arithmetic at
-//!   this GEMM rate can pass.
+//! - `cql_gemm_floor`, `iql_gemm_floor`, `bc_gemm_floor`: every matrix product of one such
+//!   update alone, at its shapes (faer, back to back; the shapes are in the output, and
+//!   bench_offline_updates.py times the same list with torch.mm): the floor no engine doing
+//!   this update's arithmetic at that GEMM rate can pass.
 //!
 //! ```text
 //! cargo bench -p delayrl-benches --bench offline [-- --repeats 15] [--only NAME,NAME]
@@ -126,52 +126,95 @@ fn main() {
         });
         report(&s, meta);
     }
+    // The GEMM floors: every matrix product of one update at its shapes, (m, k, n) for
+    // [m, k]·[k, n] — per layer [m, i] → [m, o] the forward (m, i, o), the weight gradient
+    // (i, m, o) and, above the first layer, the input gradient (m, o, i).
+    let fwd_bwd = |shapes: &mut Vec<(usize, usize, usize)>, m: usize, layers: &[(usize, usize)]| {
+        for (idx, &(i, o)) in layers.iter().enumerate() {
+            shapes.push((m, i, o));
+            shapes.push((i, m, o));
+            if idx > 0 {
+                shapes.push((m, o, i));
+            }
+        }
+    };
+    let fwd = |shapes: &mut Vec<(usize, usize, usize)>, m: usize, layers: &[(usize, usize)]| {
+        shapes.extend(layers.iter().map(|&(i, o)| (m, i, o)));
+    };
+    let mlp = |d_in: usize, hidden: usize, depth: usize, d_out: usize| -> Vec<(usize, usize)> {
+        let mut l = vec![(d_in, hidden)];
+        l.extend(std::iter::repeat_n((hidden, hidden), depth - 1));
+        l.push((hidden, d_out));
+        l
+    };
     if wanted("cql_gemm_floor") {
-        // every GEMM of one CQL update at its shapes: for a layer [m, i] → [m, o]: the forward
-        // [m,i]·[i,o], the weight gradient [i,m]·[m,o] and (above the first layer) the input
-        // gradient [m,o]·[o,i]; critics: 2 × (256 + 7,680) rows with a forward-only target pass
-        // at 256 rows; actor: 2 × 2,560 sampling rows and 2 × 256 (target, loss) rows
-        let layers = |d_in: usize, d_out: usize| -> Vec<(usize, usize)> {
-            vec![(d_in, 256), (256, 256), (256, 256), (256, d_out)]
-        };
-        let mut shapes: Vec<(usize, usize, usize)> = Vec::new(); // (m, k, n)
-        for _critic in 0..2 {
-            for (idx, &(i, o)) in layers(OBS + ACT, 1).iter().enumerate() {
-                let m = 256 + 7_680;
-                shapes.push((m, i, o)); // forward
-                shapes.push((i, m, o)); // weight gradient
+        // critics: 2 × (256 + 7,680) rows forward and backward, the target's forward at 256,
+        // the actor loss's forward and input gradient at 256; actor: the target's and the two
+        // sampling passes' forwards (256 rows each: the n samples share a trunk pass) and the
+        // loss's forward and backward
+        let (critic, actor) = (mlp(OBS + ACT, 256, 3, 1), mlp(OBS, 256, 3, 2 * ACT));
+        let mut shapes = Vec::new();
+        for _ in 0..2 {
+            fwd_bwd(&mut shapes, 256 + 7_680, &critic);
+            fwd(&mut shapes, 256, &critic);
+            for (idx, &(i, o)) in critic.iter().enumerate() {
+                shapes.push((256, i, o));
                 if idx > 0 {
-                    shapes.push((m, o, i)); // input gradient
+                    shapes.push((256, o, i));
                 }
-                shapes.push((256, i, o)); // the target critic's forward
-                shapes.push((256, i, o)); // the actor loss's critic forward ...
-                shapes.push((256, o, i)); // ... and its input gradient
             }
         }
-        for (i, o) in layers(OBS, 2 * ACT) {
-            shapes.push((2 * 2_560 + 256, i, o)); // the sampling passes and the target's
-            shapes.push((256, i, o)); // the actor loss's forward ...
-            shapes.push((i, 256, o)); // ... weight gradient ...
-            shapes.push((256, o, i)); // ... and input gradient
-        }
-        let ops: Vec<(Tensor, Tensor)> = shapes
-            .iter()
-            .map(|&(m, k, n)| {
-                (
-                    Tensor::from_fn([m, k], |i| ((i % 7) as f32 - 3.0) * 0.01),
-                    Tensor::from_fn([k, n], |i| ((i % 5) as f32 - 2.0) * 0.01),
-                )
-            })
-            .collect();
-        let flops: f64 = shapes
-            .iter()
-            .map(|&(m, k, n)| 2.0 * (m * k * n) as f64)
-            .sum();
-        let s = bench("cql_gemm_floor", repeats, 1.0, || {
-            for (a, b) in &ops {
-                std::hint::black_box(gemm(a, b));
-            }
-        });
-        report(&s, json!({"gflop": flops / 1e9, "gemms": shapes.len()}));
+        fwd(&mut shapes, 3 * 256, &actor);
+        fwd_bwd(&mut shapes, 256, &actor);
+        floor("cql_gemm_floor", &shapes, repeats);
     }
+    if wanted("iql_gemm_floor") {
+        // the target critics' and V(x')'s forwards; V, both critics and the policy forward and
+        // backward, all at 256 rows
+        let (q, v, pi) = (
+            mlp(OBS + ACT, 256, 2, 1),
+            mlp(OBS, 256, 2, 1),
+            mlp(OBS, 256, 2, ACT),
+        );
+        let mut shapes = Vec::new();
+        fwd(&mut shapes, 256, &q);
+        fwd(&mut shapes, 256, &q);
+        fwd(&mut shapes, 256, &v);
+        fwd_bwd(&mut shapes, 256, &v);
+        fwd_bwd(&mut shapes, 256, &q);
+        fwd_bwd(&mut shapes, 256, &q);
+        fwd_bwd(&mut shapes, 256, &pi);
+        floor("iql_gemm_floor", &shapes, repeats);
+    }
+    if wanted("bc_gemm_floor") {
+        let mut shapes = Vec::new();
+        fwd_bwd(&mut shapes, 256, &mlp(OBS, 256, 2, ACT));
+        floor("bc_gemm_floor", &shapes, repeats);
+    }
+}
+
+/// Times the GEMMs `shapes` back to back (faer, one thread) and reports their GFLOP.
+fn floor(name: &str, shapes: &[(usize, usize, usize)], repeats: usize) {
+    let ops: Vec<(Tensor, Tensor)> = shapes
+        .iter()
+        .map(|&(m, k, n)| {
+            (
+                Tensor::from_fn([m, k], |i| ((i % 7) as f32 - 3.0) * 0.01),
+                Tensor::from_fn([k, n], |i| ((i % 5) as f32 - 2.0) * 0.01),
+            )
+        })
+        .collect();
+    let flops: f64 = shapes
+        .iter()
+        .map(|&(m, k, n)| 2.0 * (m * k * n) as f64)
+        .sum();
+    let s = bench(name, repeats, 0.5, || {
+        for (a, b) in &ops {
+            std::hint::black_box(gemm(a, b));
+        }
+    });
+    report(
+        &s,
+        json!({"gflop": flops / 1e9, "gemms": shapes.len(), "shapes": shapes}),
+    );
 }

@@ -1,7 +1,7 @@
 """PyTorch side of an offline-RL benchmark: one CQL-SAC step, one IQL step, one BC step.
 
     OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 python benches/python/bench_offline_updates.py \
-        [--only cql,iql,bc] [--repeats 15]
+        [--only cql,iql,bc,floor] [--repeats 15]
 
 Reference: CORL (Tarasov et al. 2022, "CORL: Research-oriented Deep Offline Reinforcement Learning
 Library"), github.com/tinkoff-ai/CORL @ 6afec90, algorithms/offline/cql.py (ContinuousCQL.train, its
@@ -409,6 +409,58 @@ class Bc:
         self.last = loss
 
 
+def gemm_floor_shapes(kind):
+    """Every matrix product of one update, (m, k, n) for [m, k] @ [k, n]: the list
+    benches/benches/offline.rs times with faer (per layer [m, i] -> [m, o]: the forward, the
+    weight gradient and, above the first layer, the input gradient)."""
+    def mlp(d_in, hidden, depth, d_out):
+        return [(d_in, hidden)] + [(hidden, hidden)] * (depth - 1) + [(hidden, d_out)]
+
+    def fwd_bwd(out, m, layers):
+        for idx, (i, o) in enumerate(layers):
+            out += [(m, i, o), (i, m, o)] + ([(m, o, i)] if idx > 0 else [])
+
+    def fwd(out, m, layers):
+        out += [(m, i, o) for i, o in layers]
+
+    out = []
+    if kind == "cql":
+        critic, actor = mlp(OBS + ACT, 256, 3, 1), mlp(OBS, 256, 3, 2 * ACT)
+        for _ in range(2):
+            fwd_bwd(out, 256 + 7680, critic)
+            fwd(out, 256, critic)
+            for idx, (i, o) in enumerate(critic):
+                out += [(256, i, o)] + ([(256, o, i)] if idx > 0 else [])
+        fwd(out, 3 * 256, actor)
+        fwd_bwd(out, 256, actor)
+    elif kind == "iql":
+        q, v, pi = mlp(OBS + ACT, 256, 2, 1), mlp(OBS, 256, 2, 1), mlp(OBS, 256, 2, ACT)
+        fwd(out, 256, q)
+        fwd(out, 256, q)
+        fwd(out, 256, v)
+        fwd_bwd(out, 256, v)
+        fwd_bwd(out, 256, q)
+        fwd_bwd(out, 256, q)
+        fwd_bwd(out, 256, pi)
+    else:
+        fwd_bwd(out, 256, mlp(OBS, 256, 2, ACT))
+    return out
+
+
+def gemm_floor(kind, repeats):
+    """torch.mm over `gemm_floor_shapes(kind)`, back to back: the GEMM rate this library
+    reaches at the update's shapes."""
+    shapes = gemm_floor_shapes(kind)
+    ops = [(torch.randn(m, k), torch.randn(k, n)) for m, k, n in shapes]
+
+    def run():
+        for a, b in ops:
+            torch.mm(a, b)
+    r = bench_us(run, repeats)
+    gflop = sum(2.0 * m * k * n for m, k, n in shapes) / 1e9
+    return r, gflop, len(shapes)
+
+
 def make_batch(seed=0):
     g = torch.Generator().manual_seed(seed)
     return {"s": torch.randn(BATCH, OBS, generator=g),
@@ -422,7 +474,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--only", default="cql,iql,bc")
+    ap.add_argument("--only", default="cql,iql,bc,floor")
     a = ap.parse_args()
     only = set(a.only.split(","))
     torch.set_num_threads(a.threads)
@@ -457,6 +509,10 @@ def main():
         bc = Bc()
         r = bench_us(lambda: bc.update(batch), a.repeats)
         emit("bc_update", t, r, **common, params=n_params(bc.actor), final_loss=bc.last.item())
+    if "floor" in only:
+        for kind in ("cql", "iql", "bc"):
+            r, gflop, n = gemm_floor(kind, a.repeats)
+            emit(f"{kind}_gemm_floor", t, r, gflop=gflop, gemms=n)
     info = bu.cpu_info() if bu is not None else {}
     print(json.dumps({"name": "meta", "torch": torch.__version__, "numpy": np.__version__,
                       "torch_threads": t, "cpu": info.get("model_name"), "unix_time": int(time.time()),

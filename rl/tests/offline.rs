@@ -438,3 +438,109 @@ fn belief_features_of_the_replay_are_the_beliefs_forecasts() {
         }
     }
 }
+
+/// Records the views it acts on; its update does nothing.
+struct Probe {
+    views: Vec<AgentView>,
+    actions: Vec<envs::Action>,
+}
+
+impl rl::learner::Policy for Probe {
+    fn act(
+        &mut self,
+        view: &AgentView,
+        _: rl::learner::Mode,
+        _: rl::learner::Clock,
+        rng: &mut rand::rngs::Xoshiro256PlusPlus,
+    ) -> envs::Action {
+        use rand::RngExt;
+        let a = envs::Action::F32(vec![rng.random_range(-2.0..2.0)]);
+        self.views.push(view.clone());
+        self.actions.push(a.clone());
+        a
+    }
+}
+
+impl OffPolicyLearner for Probe {
+    fn columns(&self) -> rl::replay::Columns {
+        rl::replay::Columns {
+            view: true,
+            ..Default::default()
+        }
+    }
+    fn action_coding(&self) -> rl::replay::ActionCoding {
+        rl::replay::ActionCoding::Continuous { dim: 1 }
+    }
+    fn gamma(&self) -> f64 {
+        0.99
+    }
+    fn batch_size(&self) -> usize {
+        1
+    }
+    fn learn(
+        &mut self,
+        _: &rl::replay::Batch,
+        _: rl::learner::UpdateContext,
+        _: &mut rand::rngs::Xoshiro256PlusPlus,
+    ) -> Vec<f64> {
+        Vec::new()
+    }
+    fn update(
+        &mut self,
+        _: &mut rl::replay::Replay,
+        _: rl::learner::UpdateContext,
+        _: &mut rand::rngs::Xoshiro256PlusPlus,
+    ) {
+    }
+    fn save(&self, _: &Path) -> Result<(), rl::RlError> {
+        Ok(())
+    }
+    fn load(&mut self, _: &Path) -> Result<(), rl::RlError> {
+        Ok(())
+    }
+}
+
+/// The firewall of the offline loop: an offline learner is only ever evaluated through the
+/// delay layer's views — each one equal, bit for bit, to what an independent delay layer on
+/// the evaluation episode's seed shows after the same actions.
+#[test]
+fn offline_evaluation_acts_on_the_delay_layers_views_only() {
+    let dir = scratch("firewall");
+    let path = random_data(&dir, "400");
+    let spec = EnvSpec::parse("pendulum:delay=6").unwrap();
+    let cfg = OfflineConfig {
+        dataset: s(&path).into(),
+        total_steps: 4,
+        eval_every: 2,
+        eval_episodes: 2,
+        seed: 7,
+        ..OfflineConfig::default()
+    };
+    let od = OfflineData::load(&cfg, &spec).unwrap();
+    let probe = Probe {
+        views: Vec::new(),
+        actions: Vec::new(),
+    };
+    let mut t = OfflineTrainer::new(&spec, probe, &cfg, od).unwrap();
+    use rl::learner::Learner;
+    t.run_until(4, &mut |_, _| Ok(())).unwrap();
+    assert_eq!(t.evaluations().len(), 2);
+    let (views, actions) = (&t.agent.views, &t.agent.actions);
+    let mut k = 0;
+    for _eval in 0..2 {
+        for ep in 0..2u64 {
+            let mut env = spec.build_delayed().unwrap();
+            let mut v = env.reset(Some(rl::learner::eval_seed(7).wrapping_add(ep)));
+            loop {
+                assert_eq!(&v, &views[k], "episode {ep}, decision {}", v.t);
+                let step = env.step(&actions[k]).unwrap();
+                k += 1;
+                if step.terminated || step.truncated {
+                    break;
+                }
+                v = step.view;
+            }
+        }
+    }
+    assert_eq!(k, views.len());
+}

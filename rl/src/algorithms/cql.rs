@@ -206,26 +206,22 @@ pub fn ood_samples(
     let (b, d, ad) = (x.dims()[0], x.dims()[1], low.len());
     // log p_U = −Σ_j log(hi_j − lo_j) (CORL's box [−1, 1]: log 0.5^|A|)
     let log_uniform: f64 = -low.iter().zip(high).map(|(l, h)| (h - l).ln()).sum::<f64>();
-    let repeat = |t: &Tensor| {
-        let mut v = Vec::with_capacity(b * n * d);
-        for row in t.data().chunks_exact(d) {
-            for _ in 0..n {
-                v.extend_from_slice(row);
-            }
-        }
-        Tensor::from_vec([b * n, d], v)
-    };
+    // n samples per state from one pass of the actor's trunk: the rows' (μ, log σ) repeat,
+    // only their noise differs (CORL repeats the states and runs the whole actor 10 times)
     let policy = |input: &Tensor, eps: Tensor| {
         let mut g = Graph::inference();
-        let xv = g.constant(input.clone());
-        let (a, lp) = actor.sample(&mut g, head, xv, eps);
+        let xv = g.constant_ref(input);
+        let (mean, raw) = actor.distribution(&mut g, xv);
+        let rows: Vec<usize> = (0..b).flat_map(|i| std::iter::repeat_n(i, n)).collect();
+        let (mean, raw) = (g.index_rows(mean, &rows), g.index_rows(raw, &rows));
+        let (a, lp) = head.sample(&mut g, mean, raw, eps);
         (g.data(a).to_vec(), g.data(lp).to_vec())
     };
     let uniform: Vec<f32> = (0..b * n * ad)
         .map(|k| rng.random_range(low[k % ad]..high[k % ad]) as f32)
         .collect();
-    let (cur_a, cur_lp) = policy(&repeat(x), standard_normal([b * n, ad], rng));
-    let (next_a, next_lp) = policy(&repeat(x_next), standard_normal([b * n, ad], rng));
+    let (cur_a, cur_lp) = policy(x, standard_normal([b * n, ad], rng));
+    let (next_a, next_lp) = policy(x_next, standard_normal([b * n, ad], rng));
     let k3 = 3 * n;
     let mut x_rep = Vec::with_capacity(b * k3 * d);
     let mut actions = Vec::with_capacity(b * k3 * ad);
