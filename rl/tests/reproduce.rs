@@ -678,3 +678,59 @@ fn sunrise_gym_is_sac_against_sunrise_on_the_same_settings_clean_and_noisy() {
     clean.remove("reward_noise");
     assert_eq!(noisy, clean);
 }
+
+/// `dtcorl-mujoco`'s full table has the paper's Table 2 columns in its order and a row for
+/// every row the paper prints (plus the IQL / CQL rows the paper gives for Hopper only), with
+/// the paper's number in each cell; `dtcorl-data` has Table 4's rows and columns.
+#[test]
+fn the_dtcorl_tables_have_the_papers_rows_and_columns() {
+    use rl::reproduce::GridOptions;
+    use rl::reproduce::dtcorl::{data_cells, data_table, mujoco_cells, mujoco_table};
+    let opts = GridOptions {
+        quick: false,
+        seeds: Some(2),
+    };
+    let paper: serde_json::Value = serde_json::from_str(include_str!(
+        "../data/paper-tables/dtcorl_d4rl_mujoco_normalized_table2.json"
+    ))
+    .unwrap();
+    let t = mujoco_table(&opts, &[]).unwrap();
+    let want: Vec<String> = paper["columns"]["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(t.columns, want);
+    assert_eq!(t.rows.len(), 2 * 3 * 5, "settings × tasks × methods");
+    for r in paper["rows"].as_array().unwrap() {
+        let l = &r["labels"];
+        let label = format!(
+            "{}, {}, {}",
+            l["delay_setting"].as_str().unwrap(),
+            l["task"].as_str().unwrap(),
+            l["method"].as_str().unwrap()
+        );
+        let row = t
+            .rows
+            .iter()
+            .find(|x| x.label == label)
+            .unwrap_or_else(|| panic!("no row {label}"));
+        for (c, col) in want.iter().enumerate() {
+            assert_eq!(
+                row.cells[c].paper.map(|p| p.mean),
+                r["values"][col].as_f64(),
+                "{label} {col}"
+            );
+        }
+    }
+    // the grid: 3 tasks × (2 runs + 4 datasets + 4 beliefs) + 3 × 4 × 2 × 3 × 5 × 2 learners
+    assert_eq!(mujoco_cells(&opts).unwrap().len(), 3 * 10 + 720);
+    let d = data_table(&opts, &[]).unwrap();
+    assert_eq!(d.columns, ["DT-CORL", "Belief-CQL", "Aug-CQL"]);
+    let labels: Vec<&str> = d.rows.iter().map(|r| r.label.as_str()).collect();
+    assert_eq!(labels, ["25 %", "50 %", "75 %", "100 %"]);
+    assert_eq!(d.rows[3].cells[0].paper.map(|p| p.mean), Some(27.8));
+    // halfcheetah: 2 runs, 1 dataset, 1 belief; 4 fractions × 3 methods × 2 seeds
+    assert_eq!(data_cells(&opts).unwrap().len(), 4 + 24);
+}

@@ -149,6 +149,8 @@ fn belief_file(delay: usize, quick: bool) -> BeliefFile {
         (f.train.steps, f.train.batch_size, f.train.lr) = (500, 64, 1e-3);
         f.train.eval_every = 500;
         f.train.eval_windows = 200;
+        // 5k transitions are 5 halfcheetah episodes: hold out every second one
+        f.train.holdout_every = 2;
     } else {
         (
             f.belief.d_model,
@@ -167,6 +169,7 @@ fn pipeline(
     names: &[&str],
     max_delay: usize,
     opts: &GridOptions,
+    dataset_steps: usize,
 ) -> Result<Vec<Cell>, RlError> {
     let b = budget(opts);
     let mut cells = Vec::new();
@@ -227,7 +230,7 @@ fn pipeline(
                 }),
                 expert_run: Some(expert_run.clone()),
                 from: Vec::new(),
-                steps: b.dataset_steps,
+                steps: dataset_steps,
                 seed: 1,
             },
         };
@@ -333,6 +336,7 @@ fn quick_networks(c: &mut RunConfig, algo: &str) {
                 ("regeneration_windows", 200),
                 ("belief_steps", 50),
                 ("belief_batch", 64),
+                ("holdout_every", 2),
             ] {
                 c.set_agent(k, v);
             }
@@ -363,7 +367,13 @@ pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let names = table2_datasets(opts);
     let max_delay = *delays(opts).last().expect("delays");
     for task in tasks(opts, false) {
-        cells.extend(pipeline(task, &names, max_delay, opts)?);
+        cells.extend(pipeline(
+            task,
+            &names,
+            max_delay,
+            opts,
+            budget(opts).dataset_steps,
+        )?);
         for &data in &names {
             for &stochastic in settings(opts) {
                 for &d in delays(opts) {
@@ -384,7 +394,10 @@ pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
 
 pub fn data_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let task = "halfcheetah";
-    let mut cells = pipeline(task, &["medium"], 8, opts)?;
+    // --quick: 20 halfcheetah episodes, so that a quarter of them still splits into
+    // training and held-out episodes
+    let steps = budget(opts).dataset_steps.max(20_000);
+    let mut cells = pipeline(task, &["medium"], 8, opts, steps)?;
     let fractions: &[f64] = if opts.quick { &[0.25, 1.0] } else { FRACTIONS };
     for &f in fractions {
         for m in TABLE4_METHODS {
@@ -433,7 +446,11 @@ fn budget_line(opts: &GridOptions, table4: bool) -> String {
         seeds(opts).len(),
         b.gradient_steps,
         b.eval_every,
-        b.dataset_steps,
+        if table4 {
+            b.dataset_steps.max(20_000)
+        } else {
+            b.dataset_steps
+        },
         if table4 {
             "; Δ = 8 (the paper's Table 4 does not state it: its 100 % row equals Table 2's Δ = 8 cells)"
         } else {
