@@ -430,7 +430,7 @@ impl<A: OffPolicyLearner> OfflineTrainer<A> {
     ) -> Result<Self, RlError> {
         crate::registry::Validate::validate(cfg)?;
         let replay = offline_replay(&data, spec, &mut agent, cfg)?;
-        if replay.available() < agent.batch_size().min(1) {
+        if replay.available() == 0 {
             return Err(RlError::config(format!(
                 "--dataset {}: no transition to learn from",
                 cfg.dataset

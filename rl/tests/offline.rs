@@ -99,7 +99,7 @@ fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
 /// files aside): networks, optimisers, the loop's RNG, the logs — and for DT-CORL its pool
 /// and its still-training belief.
 fn resume_is_bit_exact(algo: &str, agent: &str, belief: bool) {
-    let dir = scratch(&format!("resume_{algo}"));
+    let dir = scratch(&format!("resume_{algo}_{}", agent.len()));
     let data = random_data(&dir, "2000");
     let belief_line = if belief {
         format!("belief = \"{}\"\n", s(&tiny_belief(&dir, &data)))
@@ -543,4 +543,13 @@ fn offline_evaluation_acts_on_the_delay_layers_views_only() {
         }
     }
     assert_eq!(k, views.len());
+}
+
+#[test]
+fn dtcorl_v2_resume_is_bit_exact() {
+    resume_is_bit_exact(
+        "dtcorl",
+        "variant = \"v2\"\nregenerate_every = 20\neval_windows = 10\nholdout_every = 5\n[agent.cql]\nactor_hidden = [16, 16]\ncritic_hidden = [16, 16]\nbatch_size = 16\n",
+        true,
+    );
 }

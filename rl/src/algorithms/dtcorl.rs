@@ -18,8 +18,30 @@
 //! normalised by the dataset's statistics (the belief's forecasts too) before the networks.
 //!
 //! The reference's v1 code gets the CQL log-sum-exp wrong (§20 row 8); `CqlCore` computes it
-//! as intended. v2 (the belief trained jointly with the constrained actor-critic) is not
-//! implemented: `variant = "v2"` is refused with that message.
+//! as intended.
+//!
+//! **v2** (`variant = "v2"`; the ICLR 2026 version, algorithms.md §15 [spec]): the belief is
+//! trained **jointly** with a policy-constrained actor-critic, one objective per step over a
+//! batch of dataset windows k..k+Δ (t = k + Δ):
+//!
+//! ```text
+//! ŝ_{k+1..k+Δ} = b(s_k, a_k..a_{k+Δ−1}),  x_t = ŝ_{k+Δ} (normalised as the networks' inputs)
+//! L_b = masked MSE of the Δ forecasts (the belief's own loss)
+//! L_Q = Σ_j mean (Q_j(x_t, a_t) − y)²,   y = r_t + γ(1 − d_t)[min_j Q̄_j(x_{t+1}, ã′) − α log π(ã′|x_{t+1})]
+//!       with x_{t+1} = b(s_{k+1}, a_{k+1..k+Δ}) at its last position, ã′ ~ π(·|x_{t+1}), no gradient
+//! L_π = mean [α log π(ã|x_t) − min_j Q_j(x_t, ã)] + λ mean ‖μ_π(x_t) − a_t‖²   (critics frozen)
+//! one backward of L_b + L_Q + L_π: the belief gets all three gradients, the critics L_Q's,
+//! the actor L_π's; then Polyak targets
+//! ```
+//!
+//! The behaviour-cloning term is the Gaussian reduction of the paper's Wasserstein-type
+//! constraint (the mean's squared distance to the data action; the variance terms are left to
+//! the entropy term). λ = `bc_weight` (1 by default: the paper's value is not stated in the
+//! material we have). η = `belief_rl_weight` scales how much of the critic's and actor's
+//! gradients reach the belief: 1 is the joint objective above; the default is 0 (the belief
+//! trained on its own loss beside them, on the same windows), because on Pendulum every η > 0
+//! tried let the RL gradients swamp the belief's own (docs/offline.md). **A deviation from
+//! the spec, measured, recorded in every run's config.**
 
 use std::path::Path;
 use std::sync::Arc;
@@ -46,8 +68,18 @@ use crate::trainer::EnvDims;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DtCorlConfig {
-    /// "v1" (implemented) or "v2" (refused: not implemented).
+    /// "v1" (the pool of belief-generated transitions) or "v2" (belief and actor-critic
+    /// trained jointly).
     pub variant: String,
+    /// v2: λ, the weight of the behaviour-cloning constraint.
+    pub bc_weight: f64,
+    /// v2: η, the share of the critic's and the actor's gradients that reaches the belief
+    /// (x enters them as η x + (1 − η) stop-gradient(x): the same value). 1 is the spec's
+    /// joint objective; the default 0 trains the belief on its own loss beside the
+    /// actor-critic, on the same windows, because every η > 0 measured wrecked the belief on
+    /// Pendulum at Δ = 8 (docs/offline.md: held-out MSE 0.002 → 20 at η = 1, → 0.09 at 0.005;
+    /// at 0 it fell to 0.0005).
+    pub belief_rl_weight: f64,
     /// The CQL-SAC core (v1: α fixed at 0.2, α_cql 1 on the mixed batch).
     pub cql: CqlConfig,
     /// Synthetic transitions per update, beside `cql.batch_size` real ones.
@@ -82,6 +114,8 @@ impl Default for DtCorlConfig {
         };
         DtCorlConfig {
             variant: "v1".into(),
+            bc_weight: 1.0,
+            belief_rl_weight: 0.0,
             cql,
             synthetic_batch: 256,
             regenerate_every: 1_000,
@@ -100,15 +134,14 @@ impl Default for DtCorlConfig {
 impl Validate for DtCorlConfig {
     fn validate(&self) -> Result<(), RlError> {
         let bad = |k: &str, m: String| Err(RlError::config(format!("agent.{k}: {m}")));
-        match self.variant.as_str() {
-            "v1" => {}
-            "v2" => {
-                return bad(
-                    "variant",
-                    "\"v2\" (the belief trained jointly with the actor-critic) is not implemented yet; use \"v1\"".into(),
-                );
-            }
-            other => return bad("variant", format!("\"{other}\": \"v1\" or \"v2\"")),
+        if !matches!(self.variant.as_str(), "v1" | "v2") {
+            return bad("variant", format!("\"{}\": \"v1\" or \"v2\"", self.variant));
+        }
+        if !(self.bc_weight >= 0.0 && self.bc_weight.is_finite()) {
+            return bad("bc_weight", "must be a number >= 0".into());
+        }
+        if !(0.0..=1.0).contains(&self.belief_rl_weight) {
+            return bad("belief_rl_weight", "must be in [0, 1]".into());
         }
         self.cql
             .validate()
@@ -194,6 +227,77 @@ pub struct DtCorl {
     delay: usize,
     gamma: f32,
     belief_mse: Option<f64>,
+    /// v2: starts k whose window k..k+Δ (Δ + 1 transitions) lies in one training episode.
+    v2_starts: Vec<usize>,
+    /// v2: belief-normalised z → the networks' input x = z·scale + shift.
+    to_input: (Vec<f64>, Vec<f64>),
+    /// v2: the last step's (L_b, L_Q, L_π).
+    v2_losses: Option<[f32; 3]>,
+}
+
+/// v2's joint objective (the module docs' L_b + L_Q + L_π) on windows `w` (from s_k over Δ
+/// actions); `a_t` `[B, |A|]` the data actions at t = k + Δ, `y` `[B, 1]` the critics'
+/// targets, `eps` the actor's noise. `to_input` maps the belief's normalised forecast to the
+/// networks' input. Returns (total, L_b, L_Q, L_π).
+#[allow(clippy::too_many_arguments)]
+pub fn v2_loss<'a, T: autograd::Float>(
+    g: &mut Graph<'a, T>,
+    model: &'a belief::Forecaster<T>,
+    critic: &'a crate::common::sac::TwinCritic<T>,
+    actor: &'a crate::common::sac::GaussianActor<T>,
+    head: &nn::heads::TanhGaussian,
+    w: &belief::Windows<T>,
+    to_input: (&[f64], &[f64]),
+    a_t: autograd::Var,
+    y: autograd::Var,
+    eps: Tensor<T>,
+    alpha: T,
+    bc_weight: T,
+    rl_weight: T,
+    train_rng: Option<&mut dyn rand::Rng>,
+) -> (autograd::Var, autograd::Var, autograd::Var, autograd::Var) {
+    use crate::common::sac::weighted_mean;
+    let (b, delay, sd) = (w.lengths.len(), w.actions.dims()[1], w.s0.dims()[1]);
+    let (s0, acts) = (g.constant(w.s0.clone()), g.constant(w.actions.clone()));
+    let pred = model.forecast(g, s0, acts, train_rng);
+    let l_b = belief::masked_mse(g, pred, &w.targets, &w.mask);
+    // x_t: the forecast of s_{k+Δ}, in the networks' normalisation
+    let z = g.narrow(pred, 1, delay - 1, 1);
+    let z = g.reshape(z, [b, sd]);
+    let scale = g.constant(Tensor::from_fn([sd], |j| T::from_f64(to_input.0[j])));
+    let shift = g.constant(Tensor::from_fn([sd], |j| T::from_f64(to_input.1[j])));
+    let x = g.mul(z, scale);
+    let x = g.add(x, shift);
+    // η x + (1 − η) sg(x): x's value, η of the RL gradients into the belief
+    let x = if rl_weight == T::ONE {
+        x
+    } else {
+        let kept = g.mul_scalar(x, rl_weight);
+        let held = g.detach(x);
+        let held = g.mul_scalar(held, T::ONE - rl_weight);
+        g.add(kept, held)
+    };
+    // critics on the belief state
+    let (q1, q2) = critic.both(g, x, a_t);
+    let (d1, d2) = (g.sub(q1, y), g.sub(q2, y));
+    let (s1, s2) = (g.square(d1), g.square(d2));
+    let (m1, m2) = (weighted_mean(g, s1, None), weighted_mean(g, s2, None));
+    let l_q = g.add(m1, m2);
+    // the constrained actor: soft policy improvement plus λ‖μ_π − a‖²
+    let (a_pi, log_prob) = actor.sample(g, head, x, eps);
+    let q = g.frozen(|g| critic.min(g, x, a_pi));
+    let ent = g.mul_scalar(log_prob, alpha);
+    let improve = g.sub(ent, q);
+    let improve = g.mean(improve);
+    let mu = actor.mean_action(g, head, x);
+    let gap = g.sub(mu, a_t);
+    let gap2 = g.square(gap);
+    let bc = g.mean(gap2);
+    let bc = g.mul_scalar(bc, bc_weight);
+    let l_pi = g.add(improve, bc);
+    let total = g.add(l_b, l_q);
+    let total = g.add(total, l_pi);
+    (total, l_b, l_q, l_pi)
 }
 
 impl DtCorl {
@@ -227,6 +331,29 @@ impl DtCorl {
             .collect();
         let heldout = belief::windows(d, &belief.norm, &picks, belief.cfg.delay);
         let core = CqlCore::new(dims.state_dim, &low, &high, cfg.cql.clone(), &mut rng);
+        let held_set: std::collections::HashSet<usize> = held.iter().copied().collect();
+        let v2_starts: Vec<usize> = d
+            .window_starts(delay + 1)
+            .into_iter()
+            .filter(|k| !held_set.contains(k))
+            .collect();
+        if cfg.variant == "v2" && v2_starts.is_empty() {
+            return Err(RlError::config(format!(
+                "--dataset: no training episode holds a window of Δ + 1 = {} steps",
+                delay + 1
+            )));
+        }
+        // x = (ŝ − m) / σ with ŝ = z σ_b + m_b: x = z σ_b/σ + (m_b − m)/σ
+        let to_input = {
+            let (bm, bs) = (&belief.norm.mean, &belief.norm.std);
+            let (m, sd) = (&data.state_mean, &data.state_std);
+            (
+                (0..bm.len()).map(|j| (bs[j] / sd[j]) as f64).collect(),
+                (0..bm.len())
+                    .map(|j| ((bm[j] - m[j]) / sd[j]) as f64)
+                    .collect(),
+            )
+        };
         let mut out = DtCorl {
             belief_opt: Adam::new(&belief.model, AdamConfig::lr(cfg.belief_lr)),
             gamma: cfg.cql.gamma as f32,
@@ -243,9 +370,14 @@ impl DtCorl {
             heldout,
             delay,
             belief_mse: None,
+            v2_starts,
+            to_input,
+            v2_losses: None,
         };
-        // the pool's first fill, from its own stream (the loop's starts after it)
-        out.regenerate(&mut rng);
+        // v1: the pool's first fill, from its own stream (the loop's starts after it)
+        if out.cfg.variant == "v1" {
+            out.regenerate(&mut rng);
+        }
         Ok(out)
     }
 
@@ -340,35 +472,126 @@ impl DtCorl {
             discounts.push(self.gamma);
         }
         let n = nr + ns;
-        // the synthetic rows have no replay slot (nothing writes priorities back)
-        let mut slots = real.slots.clone();
-        slots.resize(n, usize::MAX);
-        let batch = Batch {
-            slots,
-            actions: Tensor::from_vec([n, ad], actions),
-            rewards: Tensor::from_vec([n, 1], rewards),
-            dones: Tensor::from_vec([n, 1], dones),
-            discounts: Tensor::from_vec([n, 1], discounts),
-            weights: None,
-            view: None,
-            next_view: None,
-            state: None,
-            next_state: None,
-            aux_view: None,
-            next_aux_view: None,
-            delays: None,
-            next_delays: None,
-            masks: None,
-            features: None,
-            next_features: None,
-            unseen_states: None,
-            unseen_counts: None,
-        };
+        let batch = plain_batch(n, ad, actions, rewards, dones, discounts);
         (
             batch,
             Tensor::from_vec([n, sd], x),
             Tensor::from_vec([n, sd], x2),
         )
+    }
+
+    /// One v2 step (the module docs' joint objective).
+    fn update_v2(&mut self, rng: &mut Xoshiro256PlusPlus) {
+        let d = &self.data.data;
+        let (b, delay, ad) = (self.cfg.cql.batch_size, self.delay, d.act_dim);
+        let starts: Vec<usize> = (0..b)
+            .map(|_| self.v2_starts[rng.random_range(0..self.v2_starts.len())])
+            .collect();
+        let w = belief::windows::<f32>(d, &self.belief.norm, &starts, delay);
+        let next: Vec<usize> = starts.iter().map(|k| k + 1).collect();
+        let w_next = belief::windows::<f32>(d, &self.belief.norm, &next, delay);
+        let rows: Vec<usize> = starts.iter().map(|k| k + delay).collect();
+        let a_t: Vec<f32> = rows.iter().flat_map(|&i| d.action(i).to_vec()).collect();
+        let batch = plain_batch(
+            b,
+            ad,
+            a_t,
+            rows.iter().map(|&i| d.rewards[i]).collect(),
+            rows.iter()
+                .map(|&i| if d.terminals[i] { 1.0 } else { 0.0 })
+                .collect(),
+            vec![self.gamma; b],
+        );
+        // x_{t+1}: the belief's forecast of s_{k+Δ+1} from s_{k+1}, without a tape
+        let z_next = self.belief.forecast_windows(&w_next);
+        let sd = d.obs_dim;
+        let (scale, shift) = (&self.to_input.0, &self.to_input.1);
+        let x_next = Tensor::from_fn([b, sd], |k| {
+            let (i, j) = (k / sd, k % sd);
+            let z = z_next.data()[(i * delay + delay - 1) * sd + j] as f64;
+            (z * scale[j] + shift[j]) as f32
+        });
+        let alpha = self.core.temperature.alpha();
+        let backup_alpha = if self.cfg.cql.backup_entropy {
+            alpha
+        } else {
+            0.0
+        };
+        let y = crate::common::sac::soft_target(
+            &self.core.actor,
+            &self.core.target_critic,
+            &self.core.head,
+            &x_next,
+            &x_next,
+            backup_alpha,
+            &batch,
+            rng,
+        );
+        let eps = nn::heads::standard_normal([b, ad], rng);
+        let (grads, losses) = {
+            let mut g = Graph::new();
+            let (av, yv) = (g.constant_ref(&batch.actions), g.constant_ref(&y));
+            let (total, l_b, l_q, l_pi) = v2_loss(
+                &mut g,
+                &self.belief.model,
+                &self.core.critic,
+                &self.core.actor,
+                &self.core.head,
+                &w,
+                (scale, shift),
+                av,
+                yv,
+                eps,
+                alpha,
+                self.cfg.bc_weight as f32,
+                self.cfg.belief_rl_weight as f32,
+                Some(rng),
+            );
+            let losses = [g.item(l_b), g.item(l_q), g.item(l_pi)];
+            (g.backward(total), losses)
+        };
+        self.belief_opt.step(&mut self.belief.model, &grads);
+        self.core.critic_opt.step(&mut self.core.critic, &grads);
+        self.core.actor_opt.step(&mut self.core.actor, &grads);
+        nn::soft_update(
+            &mut self.core.target_critic,
+            &self.core.critic,
+            self.cfg.cql.tau,
+        );
+        self.v2_losses = Some(losses);
+    }
+}
+
+/// A batch of only the columns every update reads (DT-CORL's mixed and v2 batches have no
+/// replay slots: nothing writes priorities back).
+fn plain_batch(
+    n: usize,
+    ad: usize,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    dones: Vec<f32>,
+    discounts: Vec<f32>,
+) -> Batch {
+    Batch {
+        slots: vec![usize::MAX; n],
+        actions: Tensor::from_vec([n, ad], actions),
+        rewards: Tensor::from_vec([n, 1], rewards),
+        dones: Tensor::from_vec([n, 1], dones),
+        discounts: Tensor::from_vec([n, 1], discounts),
+        weights: None,
+        view: None,
+        next_view: None,
+        state: None,
+        next_state: None,
+        aux_view: None,
+        next_aux_view: None,
+        delays: None,
+        next_delays: None,
+        masks: None,
+        features: None,
+        next_features: None,
+        unseen_states: None,
+        unseen_counts: None,
     }
 }
 
@@ -408,6 +631,15 @@ impl OffPolicyLearner for DtCorl {
         unreachable!("DT-CORL samples its own mixed batches (update)")
     }
     fn update(&mut self, replay: &mut Replay, ctx: UpdateContext, rng: &mut Xoshiro256PlusPlus) {
+        if self.cfg.variant == "v2" {
+            // the belief trains every step; its held-out error is measured as v1's is
+            if ctx.update > 0 && ctx.update.is_multiple_of(self.cfg.regenerate_every) {
+                self.belief_mse =
+                    Some(belief::forecast_error(&self.belief, &self.heldout, 0).model);
+            }
+            self.update_v2(rng);
+            return;
+        }
         if ctx.update > 0 && ctx.update.is_multiple_of(self.cfg.regenerate_every) {
             if ctx.update <= self.cfg.belief_train_until {
                 let steps = match self.cfg.belief_steps {
@@ -423,8 +655,18 @@ impl OffPolicyLearner for DtCorl {
         self.core.update(&batch, &x, &x2, rng);
     }
     fn metrics(&self, _: Clock) -> Vec<(&'static str, f64)> {
-        let mut m = self.core.metrics();
-        m.push(("pool_size", self.pool.len() as f64));
+        let mut m = match self.v2_losses {
+            Some([b, q, pi]) => vec![
+                ("belief_loss", b as f64),
+                ("critic_loss", q as f64),
+                ("actor_loss", pi as f64),
+            ],
+            None => {
+                let mut m = self.core.metrics();
+                m.push(("pool_size", self.pool.len() as f64));
+                m
+            }
+        };
         if let Some(e) = self.belief_mse {
             m.push(("belief_mse", e));
         }
@@ -439,6 +681,10 @@ impl OffPolicyLearner for DtCorl {
             &(self.pool.next, self.belief_mse),
             &dir.join("pool_state.json"),
         )?;
+        if self.pool.is_empty() {
+            // v2 keeps no pool
+            return Ok(());
+        }
         pool_dataset(&self.pool, self.data.data.obs_dim, self.data.data.act_dim)
             .save(&dir.join("pool.safetensors"))
     }
@@ -449,7 +695,16 @@ impl OffPolicyLearner for DtCorl {
         self.norm = crate::checkpoint::load_json(&dir.join("state_norm.json"))?;
         let (next, mse): (usize, Option<f64>) =
             crate::checkpoint::load_json(&dir.join("pool_state.json"))?;
-        let p = Dataset::load(&dir.join("pool.safetensors"))?;
+        let path = dir.join("pool.safetensors");
+        let p = if path.exists() {
+            Dataset::load(&path)?
+        } else {
+            Dataset::new(
+                self.data.data.obs_dim,
+                self.data.data.act_dim,
+                Default::default(),
+            )
+        };
         self.pool = Pool {
             states: p.observations,
             actions: p.actions,
@@ -459,6 +714,7 @@ impl OffPolicyLearner for DtCorl {
             next,
         };
         self.belief_mse = mse;
+        self.v2_losses = None;
         Ok(())
     }
 }

@@ -561,7 +561,7 @@ pub fn mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTab
     let mut notes = vec![
         "Paper figures: Table 2 of the DT-CORL slides (rl/data/paper-tables/dtcorl_d4rl_mujoco_normalized_table2.json), on D4RL's MuJoCo datasets: a reference for the ordering, not for the values, since our datasets are our own walkers'. The paper gives its IQL / CQL rows for Hopper only, and does not say whether they see the raw delayed observation; ours act on the newest state that arrived.".to_string(),
         "Not reproduced: no environment — Table 1 (D4RL AntMaze umaze, umaze-diverse, medium-play, large-play: no AntMaze in delayrl).".into(),
-        "DT-CORL is v1 (algorithms.md §15); v2 is not implemented.".into(),
+        "DT-CORL is v1 (algorithms.md §15); v2 (`variant = \"v2\"`) is not in this grid.".into(),
     ];
     if opts.quick {
         notes.push("--quick leaves out walker2d, halfcheetah, the medium-expert, medium-replay and expert datasets, Δ 4 and 16 and the stochastic rows.".into());

@@ -334,6 +334,7 @@ fn pretrain_belief(dir: &Path, data: &Path, delay: usize, steps: usize) -> (Path
 
 /// Trains `algo` offline with evaluation every `eval_every` steps; returns the final return
 /// and every evaluation's metric means (for DT-CORL's `belief_mse`).
+#[allow(clippy::too_many_arguments)]
 fn train_logged(
     algo: &str,
     env: &str,
@@ -342,8 +343,12 @@ fn train_logged(
     steps: u64,
     eval_every: u64,
     seed: u64,
+    agent: &[(&str, toml::Value)],
 ) -> (f64, Vec<Vec<(String, f64)>>) {
     let mut cfg = RunConfig::preset(algo, env).unwrap();
+    for (k, v) in agent {
+        cfg.set_agent(k, v.clone());
+    }
     cfg.set_trainer("dataset", data.display().to_string());
     cfg.set_total_steps(steps);
     cfg.set_trainer("eval_every", eval_every as i64);
@@ -378,9 +383,36 @@ fn dtcorl_against_belief_cql_and_aug_cql_at_delay_8() {
     let (_, mixed) = datasets(&dir, 1);
     let (belief, _, _) = pretrain_belief(&dir, &mixed, 8, 1_500);
     let masked = "pendulum:delay=8,start=masked";
-    let (dt, logs) = train_logged("dtcorl", masked, &mixed, Some(&belief), 3_000, 1_000, 1);
-    let (bcql, _) = train_logged("belief-cql", masked, &mixed, Some(&belief), 3_000, 3_000, 1);
-    let (aug, _) = train_logged("aug-cql", "pendulum:delay=8", &mixed, None, 3_000, 3_000, 1);
+    let (dt, logs) = train_logged(
+        "dtcorl",
+        masked,
+        &mixed,
+        Some(&belief),
+        3_000,
+        1_000,
+        1,
+        &[],
+    );
+    let (bcql, _) = train_logged(
+        "belief-cql",
+        masked,
+        &mixed,
+        Some(&belief),
+        3_000,
+        3_000,
+        1,
+        &[],
+    );
+    let (aug, _) = train_logged(
+        "aug-cql",
+        "pendulum:delay=8",
+        &mixed,
+        None,
+        3_000,
+        3_000,
+        1,
+        &[],
+    );
     assert!(dt >= aug + 500.0, "DT-CORL {dt:.1}, Aug-CQL {aug:.1}");
     assert!(dt >= bcql - 50.0, "DT-CORL {dt:.1}, Belief-CQL {bcql:.1}");
     let mse: Vec<f64> = logs
@@ -417,7 +449,17 @@ fn calibrate_dtcorl() {
             "cql" => ("pendulum:delay=8", None),
             _ => ("pendulum:delay=8,start=masked", Some(belief.as_path())),
         };
-        let (ret, logs) = train_logged(algo, env, &mixed, b, steps, 1000, seed);
+        let (algo, extra): (&str, Vec<(&str, toml::Value)>) = match algo {
+            "dtcorl-v2" => {
+                let mut e: Vec<(&str, toml::Value)> = vec![("variant", "v2".into())];
+                if let Ok(v) = std::env::var("ETA") {
+                    e.push(("belief_rl_weight", toml::Value::Float(v.parse().unwrap())));
+                }
+                ("dtcorl", e)
+            }
+            a => (a, vec![]),
+        };
+        let (ret, logs) = train_logged(algo, env, &mixed, b, steps, 1000, seed, &extra);
         let mse: Vec<String> = logs
             .iter()
             .filter_map(|l| {

@@ -229,3 +229,117 @@ fn a_planted_wrong_awr_gradient_fails() {
         "the planted wrong gradient passed (error {err:.3e})"
     );
 }
+
+/// DT-CORL v2's joint objective (belief loss + critic loss on the belief's state + the
+/// BC-constrained actor loss). The critics are frozen inside the actor term — a deliberate
+/// stop-gradient — so the objective is checked in two parts: the whole of it over the
+/// belief's and the actor's parameters (critics held fixed), and L_Q over the critics'.
+#[test]
+fn dtcorl_v2_joint_loss() {
+    use nn::heads::{LogStd, TanhGaussian};
+    use rl::algorithms::dtcorl::v2_loss;
+    use rl::belief::{BeliefConfig, BeliefKind, Forecaster, Windows};
+    use rl::common::sac::GaussianActor;
+
+    #[derive(Clone, Debug)]
+    struct BeliefAndActor<T: autograd::Float = f64> {
+        belief: Forecaster<T>,
+        actor: GaussianActor<T>,
+    }
+    nn::impl_module!(BeliefAndActor<T> { belief, actor });
+
+    const DELAY: usize = 3;
+    let mut r = rng(15_007);
+    let cfg = BeliefConfig {
+        kind: BeliefKind::Transformer,
+        delay: DELAY,
+        state_dim: S,
+        action_dim: ACTIONS,
+        ae_hidden: 5,
+        latent: 4,
+        d_model: 8,
+        layers: 1,
+        heads: 2,
+        d_ff: 6,
+        dropout: 0.0,
+        dynamics_hidden: vec![6],
+    };
+    let mut nets = BeliefAndActor {
+        belief: Forecaster::<f64>::new(&cfg, &mut r),
+        actor: GaussianActor::new(S, &HIDDEN, ACTIONS, Init::TorchDefault, &mut r),
+    };
+    let mut critic = TwinCritic::<f64>::new(S, ACTIONS, &HIDDEN, Init::TorchDefault, &mut r);
+    let head = TanhGaussian::new(&[-2.0, -1.0], &[2.0, 3.0], LogStd::CLEANRL);
+    let w = Windows {
+        s0: uniform(&mut r, &[B, S], -1.0, 1.0),
+        prev: uniform(&mut r, &[B, S], -1.0, 1.0),
+        actions: uniform(&mut r, &[B, DELAY, ACTIONS], -1.0, 1.0),
+        targets: uniform(&mut r, &[B, DELAY, S], -1.0, 1.0),
+        mask: Tensor::from_fn([B, DELAY, S], |_| 1.0),
+        lengths: vec![DELAY; B],
+    };
+    let a_t = uniform(&mut r, &[B, ACTIONS], -1.5, 2.5);
+    let y = uniform(&mut r, &[B, 1], -1.0, 1.0);
+    let eps = uniform(&mut r, &[B, ACTIONS], -1.0, 1.0);
+    let to_input = (vec![1.3, 0.7, 1.1], vec![0.2, -0.1, 0.05]);
+    // the nets a check holds fixed are borrowed for every graph's lifetime: leaked copies
+    let fixed_critic: &'static TwinCritic<f64> = Box::leak(Box::new(critic.clone()));
+    let fixed_nets: &'static BeliefAndActor = Box::leak(Box::new(nets.clone()));
+    let head: &'static TanhGaussian = Box::leak(Box::new(head));
+    let w: &'static Windows<f64> = Box::leak(Box::new(w));
+    // 1. everything, over the belief's and the actor's parameters
+    let err = module_grad_report(
+        &mut nets,
+        |m, g, v| {
+            v2_loss(
+                g,
+                &m.belief,
+                fixed_critic,
+                &m.actor,
+                head,
+                w,
+                (&to_input.0, &to_input.1),
+                v[0],
+                v[1],
+                eps.clone(),
+                0.3,
+                1.7,
+                1.0,
+                None,
+            )
+            .0
+        },
+        &[a_t.clone(), y.clone()],
+        11,
+    );
+    assert!(
+        err <= delayrl_tests::TOLERANCE,
+        "v2 objective over belief and actor: {err:.3e}"
+    );
+    // 2. L_Q over the critics' parameters (the belief and actor fixed)
+    let err = module_grad_report(
+        &mut critic,
+        |m, g, v| {
+            v2_loss(
+                g,
+                &fixed_nets.belief,
+                m,
+                &fixed_nets.actor,
+                head,
+                w,
+                (&to_input.0, &to_input.1),
+                v[0],
+                v[1],
+                eps.clone(),
+                0.3,
+                1.7,
+                1.0,
+                None,
+            )
+            .2
+        },
+        &[a_t, y],
+        11,
+    );
+    assert!(err <= delayrl_tests::TOLERANCE, "v2 critic loss: {err:.3e}");
+}
