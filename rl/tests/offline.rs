@@ -56,14 +56,21 @@ const TINY_BELIEF: &str = "[belief]\nae_hidden = 8\nlatent = 8\nd_model = 8\nlay
 
 /// A tiny transformer belief over Δ = 4 trained on `data` for 40 steps.
 fn tiny_belief(dir: &Path, data: &Path) -> PathBuf {
+    tiny_belief_of(dir, data, "transformer")
+}
+
+/// A tiny belief of `kind` (transformer, recursive, gru) over Δ = 4, 40 steps.
+fn tiny_belief_of(dir: &Path, data: &Path, kind: &str) -> PathBuf {
     let cfg = dir.join("belief.toml");
     fs::write(&cfg, TINY_BELIEF).unwrap();
-    let out = dir.join("belief.safetensors");
+    let out = dir.join(format!("belief-{kind}.safetensors"));
     ok(&[
         "belief",
         "train",
         "--dataset",
         s(data),
+        "--kind",
+        kind,
         "--delay",
         "4",
         "--steps",
@@ -99,12 +106,15 @@ fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
 /// files aside): networks, optimisers, the loop's RNG, the logs — and for DT-CORL its pool
 /// and its still-training belief.
 fn resume_is_bit_exact(algo: &str, agent: &str, belief: bool) {
+    resume_is_bit_exact_with(algo, agent, belief.then_some("transformer"));
+}
+
+fn resume_is_bit_exact_with(algo: &str, agent: &str, belief: Option<&str>) {
     let dir = scratch(&format!("resume_{algo}_{}", agent.len()));
     let data = random_data(&dir, "2000");
-    let belief_line = if belief {
-        format!("belief = \"{}\"\n", s(&tiny_belief(&dir, &data)))
-    } else {
-        String::new()
+    let belief_line = match belief {
+        Some(kind) => format!("belief = \"{}\"\n", s(&tiny_belief_of(&dir, &data, kind))),
+        None => String::new(),
     };
     let cfg = dir.join("run.toml");
     fs::write(
@@ -551,5 +561,16 @@ fn dtcorl_v2_resume_is_bit_exact() {
         "dtcorl",
         "variant = \"v2\"\nregenerate_every = 20\neval_windows = 10\nholdout_every = 5\n[agent.cql]\nactor_hidden = [16, 16]\ncritic_hidden = [16, 16]\nbatch_size = 16\n",
         true,
+    );
+}
+
+/// The Belief-* baselines take any of the three beliefs: with DT-CORL's GRU baseline,
+/// `belief-cql` trains and resumes bit-exactly.
+#[test]
+fn belief_cql_with_a_gru_belief_resumes_bit_exactly() {
+    resume_is_bit_exact_with(
+        "belief-cql",
+        "actor_hidden = [16, 16]\ncritic_hidden = [16, 16]\nbatch_size = 32\ncql_samples = 3\n",
+        Some("gru"),
     );
 }

@@ -29,6 +29,7 @@
 //! and normaliser in the metadata.
 
 pub mod direct;
+pub mod gru;
 pub mod recursive;
 
 use std::path::Path;
@@ -43,6 +44,7 @@ use serde::{Deserialize, Serialize};
 use crate::RlError;
 use crate::dataset::Dataset;
 pub use direct::DirectForecaster;
+pub use gru::GruForecaster;
 pub use recursive::RecursiveForecaster;
 
 /// Which forecaster.
@@ -53,6 +55,9 @@ pub enum BeliefKind {
     Transformer,
     /// D-SAC's recursive one-step latent model (§16).
     Recursive,
+    /// A GRU over the actions from the observed state's latent, trained unrolled (DT-CORL's
+    /// GRU baseline).
+    Gru,
 }
 
 impl BeliefKind {
@@ -60,6 +65,7 @@ impl BeliefKind {
         match self {
             BeliefKind::Transformer => "transformer",
             BeliefKind::Recursive => "recursive",
+            BeliefKind::Gru => "gru",
         }
     }
 }
@@ -179,6 +185,7 @@ impl Normaliser {
 pub enum Forecaster<T: Float = f32> {
     Direct(Box<DirectForecaster<T>>),
     Recursive(Box<RecursiveForecaster<T>>),
+    Gru(Box<GruForecaster<T>>),
 }
 
 impl<T: Float> Module<T> for Forecaster<T> {
@@ -186,18 +193,21 @@ impl<T: Float> Module<T> for Forecaster<T> {
         match self {
             Forecaster::Direct(m) => m.visit(f),
             Forecaster::Recursive(m) => m.visit(f),
+            Forecaster::Gru(m) => m.visit(f),
         }
     }
     fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param<T>)) {
         match self {
             Forecaster::Direct(m) => m.visit_mut(f),
             Forecaster::Recursive(m) => m.visit_mut(f),
+            Forecaster::Gru(m) => m.visit_mut(f),
         }
     }
     fn visit_named<'s>(&'s self, prefix: &str, f: &mut dyn FnMut(&str, &'s Param<T>)) {
         match self {
             Forecaster::Direct(m) => m.visit_named(prefix, f),
             Forecaster::Recursive(m) => m.visit_named(prefix, f),
+            Forecaster::Gru(m) => m.visit_named(prefix, f),
         }
     }
 }
@@ -211,6 +221,7 @@ impl<T: Float> Forecaster<T> {
             BeliefKind::Recursive => {
                 Forecaster::Recursive(Box::new(RecursiveForecaster::new(cfg, rng)))
             }
+            BeliefKind::Gru => Forecaster::Gru(Box::new(GruForecaster::new(cfg, rng))),
         }
     }
     /// Normalised forecasts `[B, T, |S|]` from normalised states `s0` `[B, |S|]` and actions
@@ -225,6 +236,7 @@ impl<T: Float> Forecaster<T> {
         match self {
             Forecaster::Direct(m) => m.forecast(g, s0, actions, train_rng),
             Forecaster::Recursive(m) => m.forecast(g, s0, actions),
+            Forecaster::Gru(m) => m.forecast(g, s0, actions),
         }
     }
     /// The training loss on a batch of windows: the direct model's masked MSE over all
@@ -246,6 +258,14 @@ impl<T: Float> Forecaster<T> {
                 masked_mse(g, pred, &batch.targets, &batch.mask)
             }
             Forecaster::Recursive(m) => m.one_step_loss(g, batch),
+            Forecaster::Gru(m) => {
+                let (s0, a) = (
+                    g.constant(batch.s0.clone()),
+                    g.constant(batch.actions.clone()),
+                );
+                let pred = m.forecast(g, s0, a);
+                masked_mse(g, pred, &batch.targets, &batch.mask)
+            }
         }
     }
 }

@@ -257,8 +257,8 @@ enum BeliefCommand {
         /// A dataset file (`delayrl dataset make`).
         #[arg(long)]
         dataset: PathBuf,
-        /// transformer (DFBT) | recursive (D-SAC).
-        #[arg(long, value_parser = ["transformer", "recursive"])]
+        /// transformer (DFBT) | recursive (D-SAC) | gru (DT-CORL's GRU baseline).
+        #[arg(long, value_parser = ["transformer", "recursive", "gru"])]
         kind: Option<String>,
         /// Δ: the longest forecast.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
@@ -810,10 +810,10 @@ fn main() -> ExitCode {
                     None => rl::belief::BeliefFile::default(),
                 };
                 if let Some(k) = kind {
-                    file.belief.kind = if k == "recursive" {
-                        rl::belief::BeliefKind::Recursive
-                    } else {
-                        rl::belief::BeliefKind::Transformer
+                    file.belief.kind = match k.as_str() {
+                        "recursive" => rl::belief::BeliefKind::Recursive,
+                        "gru" => rl::belief::BeliefKind::Gru,
+                        _ => rl::belief::BeliefKind::Transformer,
                     };
                 }
                 if let Some(d) = delay {

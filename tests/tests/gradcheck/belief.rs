@@ -183,3 +183,46 @@ fn d_sac_recursive_forecast_and_one_step_loss() {
     }
     panic!("no test point away from the ReLU kinks in 200 draws");
 }
+
+/// DT-CORL's GRU belief unrolled along the actions, under the masked MSE of all positions.
+#[test]
+fn gru_forecast_masked_mse() {
+    use rl::belief::GruForecaster;
+    let cfg = config(BeliefKind::Gru);
+    for seed in 0..200u64 {
+        let w = windows(9700 + seed);
+        let mut model: GruForecaster<f64> = GruForecaster::new(&cfg, &mut rng(9800 + seed));
+        // the encoder's ReLUs at s0, the decoder's hidden ReLU at every hidden state
+        let hs = {
+            let mut g = Graph::inference();
+            let (s0, a) = (g.constant(w.s0.clone()), g.constant(w.actions.clone()));
+            let mut h = model.encoder.forward(&mut g, s0);
+            let mut out = Vec::new();
+            for i in 0..DELAY {
+                let ai = g.narrow(a, 1, i, 1);
+                let ai = g.reshape(ai, [B, A]);
+                h = model.cell.forward(&mut g, ai, h);
+                out.push(h);
+            }
+            let hs = g.concat(&out, 0);
+            g.value(hs).to_tensor()
+        };
+        if relu_margin(&model.encoder, &w.s0, true) < RELU_MARGIN
+            || relu_margin(&model.decoder, &hs, false) < RELU_MARGIN
+        {
+            continue;
+        }
+        let (targets, mask) = (w.targets.clone(), w.mask.clone());
+        check_module(
+            "GRU belief, masked MSE",
+            &mut model,
+            |m, g, v| {
+                let pred = m.forecast(g, v[0], v[1]);
+                masked_mse(g, pred, &targets, &mask)
+            },
+            &[w.s0.clone(), w.actions.clone()],
+        );
+        return;
+    }
+    panic!("no test point away from the ReLU kinks in 200 draws");
+}
