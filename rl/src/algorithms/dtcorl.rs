@@ -1,5 +1,6 @@
-//! DT-CORL v1 (Zhan et al., arXiv 2506.00131v1; algorithms.md §15): learn a delay-robust
-//! policy from a **delay-free** dataset, knowing the deployment delay Δ.
+//! DT-CORL (Zhan et al.; algorithms.md §15): learn a delay-robust policy from a
+//! **delay-free** dataset, knowing the deployment delay Δ. v1 is arXiv 2506.00131v1 (the
+//! stored code), v2 the ICLR 2026 version; `variant` picks one.
 //!
 //! ```text
 //! given     a pretrained transformer belief b (`delayrl belief train` on the dataset)
@@ -33,6 +34,9 @@
 //! one backward of L_b + L_Q + L_π: the belief gets all three gradients, the critics L_Q's,
 //! the actor L_π's; then Polyak targets
 //! ```
+//!
+//! v2 takes its networks, rates, α, τ, γ and batch size from `[agent.cql]` (its CQL-only keys
+//! — `cql_alpha`, `cql_samples`, `cql_temperature` — are unused) and keeps no pool.
 //!
 //! The behaviour-cloning term is the Gaussian reduction of the paper's Wasserstein-type
 //! constraint (the mean's squared distance to the data action; the variance terms are left to
