@@ -42,9 +42,9 @@ use serde::{Deserialize, Serialize};
 use crate::RlError;
 use crate::common::offline::Input;
 use crate::common::sac::{
-    GaussianActor, Temperature, TwinCritic, actor_step, soft_target, weighted_mean,
+    GaussianActor, SacNets, SacNetsMut, Temperature, TwinCritic, actor_step, soft_target,
+    weighted_mean,
 };
-use crate::common::{load_net, load_opt, save_net, save_opt};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
 use crate::registry::Validate;
 use crate::replay::{ActionCoding, Batch, Columns};
@@ -395,25 +395,27 @@ impl CqlCore {
     }
 
     pub fn save(&self, dir: &Path, prefix: &str) -> Result<(), RlError> {
-        save_net(dir, &format!("{prefix}actor"), &self.actor)?;
-        save_net(dir, &format!("{prefix}critic"), &self.critic)?;
-        save_net(dir, &format!("{prefix}target_critic"), &self.target_critic)?;
-        save_opt(dir, &format!("{prefix}actor_opt"), &self.actor_opt)?;
-        save_opt(dir, &format!("{prefix}critic_opt"), &self.critic_opt)?;
-        self.temperature.save(dir, &format!("{prefix}log_alpha"))
+        SacNets {
+            actor: &self.actor,
+            critic: &self.critic,
+            target_critic: &self.target_critic,
+            actor_opt: &self.actor_opt,
+            critic_opt: &self.critic_opt,
+            temperature: &self.temperature,
+        }
+        .save(dir, prefix)
     }
 
     pub fn load(&mut self, dir: &Path, prefix: &str) -> Result<(), RlError> {
-        load_net(dir, &format!("{prefix}actor"), &mut self.actor)?;
-        load_net(dir, &format!("{prefix}critic"), &mut self.critic)?;
-        load_net(
-            dir,
-            &format!("{prefix}target_critic"),
-            &mut self.target_critic,
-        )?;
-        self.actor_opt = load_opt(dir, &format!("{prefix}actor_opt"), &self.actor)?;
-        self.critic_opt = load_opt(dir, &format!("{prefix}critic_opt"), &self.critic)?;
-        self.temperature.load(dir, &format!("{prefix}log_alpha"))
+        SacNetsMut {
+            actor: &mut self.actor,
+            critic: &mut self.critic,
+            target_critic: &mut self.target_critic,
+            actor_opt: &mut self.actor_opt,
+            critic_opt: &mut self.critic_opt,
+            temperature: &mut self.temperature,
+        }
+        .load(dir, prefix)
     }
 
     /// Parameters of the actor and critics (benchmarks report them).

@@ -576,27 +576,72 @@ impl SacCore {
 
     /// Writes the networks and optimisers into `dir`, their names prefixed by `prefix`.
     pub fn save(&self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
-        use crate::common::{save_net, save_opt};
-        save_net(dir, &format!("{prefix}actor"), &self.actor)?;
-        save_net(dir, &format!("{prefix}critic"), &self.critic)?;
-        save_net(dir, &format!("{prefix}target_critic"), &self.target_critic)?;
-        save_opt(dir, &format!("{prefix}actor_opt"), &self.actor_opt)?;
-        save_opt(dir, &format!("{prefix}critic_opt"), &self.critic_opt)?;
-        self.temperature.save(dir, &format!("{prefix}log_alpha"))
+        SacNets {
+            actor: &self.actor,
+            critic: &self.critic,
+            target_critic: &self.target_critic,
+            actor_opt: &self.actor_opt,
+            critic_opt: &self.critic_opt,
+            temperature: &self.temperature,
+        }
+        .save(dir, prefix)
     }
 
     /// Reads what `save` wrote (same prefix).
     pub fn load(&mut self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
+        SacNetsMut {
+            actor: &mut self.actor,
+            critic: &mut self.critic,
+            target_critic: &mut self.target_critic,
+            actor_opt: &mut self.actor_opt,
+            critic_opt: &mut self.critic_opt,
+            temperature: &mut self.temperature,
+        }
+        .load(dir, prefix)
+    }
+}
+
+/// A SAC-style learner's networks and optimisers as checkpoint files (`{prefix}actor.json`,
+/// `{prefix}critic.json`, …): what `SacCore` and CQL's core (`algorithms::cql`) save.
+pub struct SacNets<'a> {
+    pub actor: &'a GaussianActor,
+    pub critic: &'a TwinCritic,
+    pub target_critic: &'a TwinCritic,
+    pub actor_opt: &'a Adam,
+    pub critic_opt: &'a Adam,
+    pub temperature: &'a Temperature,
+}
+
+impl SacNets<'_> {
+    pub fn save(&self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
+        use crate::common::{save_net, save_opt};
+        save_net(dir, &format!("{prefix}actor"), self.actor)?;
+        save_net(dir, &format!("{prefix}critic"), self.critic)?;
+        save_net(dir, &format!("{prefix}target_critic"), self.target_critic)?;
+        save_opt(dir, &format!("{prefix}actor_opt"), self.actor_opt)?;
+        save_opt(dir, &format!("{prefix}critic_opt"), self.critic_opt)?;
+        self.temperature.save(dir, &format!("{prefix}log_alpha"))
+    }
+}
+
+/// `SacNets` to read back into (every name and shape checked).
+pub struct SacNetsMut<'a> {
+    pub actor: &'a mut GaussianActor,
+    pub critic: &'a mut TwinCritic,
+    pub target_critic: &'a mut TwinCritic,
+    pub actor_opt: &'a mut Adam,
+    pub critic_opt: &'a mut Adam,
+    pub temperature: &'a mut Temperature,
+}
+
+impl SacNetsMut<'_> {
+    pub fn load(self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
         use crate::common::{load_net, load_opt};
-        load_net(dir, &format!("{prefix}actor"), &mut self.actor)?;
-        load_net(dir, &format!("{prefix}critic"), &mut self.critic)?;
-        load_net(
-            dir,
-            &format!("{prefix}target_critic"),
-            &mut self.target_critic,
-        )?;
-        self.actor_opt = load_opt(dir, &format!("{prefix}actor_opt"), &self.actor)?;
-        self.critic_opt = load_opt(dir, &format!("{prefix}critic_opt"), &self.critic)?;
+        load_net(dir, &format!("{prefix}actor"), self.actor)?;
+        load_net(dir, &format!("{prefix}critic"), self.critic)?;
+        load_net(dir, &format!("{prefix}target_critic"), self.target_critic)?;
+        *self.actor_opt = load_opt(dir, &format!("{prefix}actor_opt"), &*self.actor)?;
+        *self.critic_opt = load_opt(dir, &format!("{prefix}critic_opt"), &*self.critic)?;
         self.temperature.load(dir, &format!("{prefix}log_alpha"))
     }
 }
