@@ -8,6 +8,8 @@
 //!   [`MultiHeadAttention`], [`EncoderBlock`] / [`TransformerEncoder`] (pre-LN), positional
 //!   encodings, [`GruCell`]; [`EnsembleLinear`] / [`EnsembleMlp`] for N members in one call.
 //! - Policy heads in [`heads`]: categorical, diagonal Gaussian, tanh-squashed Gaussian.
+//! - The f64 gradient check ([`gradcheck`]): the suite's harness, for a user's own ops, losses
+//!   and modules.
 //! - Initialisers ([`Init`]), optimisers ([`optim`]), save/load ([`serialize`]: checked JSON; [`tensor_file`]: `.safetensors`).
 #![forbid(unsafe_code)]
 
@@ -15,6 +17,7 @@ pub mod attention;
 pub mod embedding;
 pub mod ensemble;
 pub mod error;
+pub mod gradcheck;
 pub mod gru;
 pub mod heads;
 pub mod init;

@@ -5,6 +5,7 @@
 pub mod algorithms;
 pub mod belief;
 pub mod checkpoint;
+pub mod cli;
 pub mod common;
 pub mod dataset;
 pub mod demo;

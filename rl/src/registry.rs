@@ -2,7 +2,10 @@
 //! paper it implements, what it accepts, its config types and how to build it), and
 //! `delayrl list`, config parsing, validation and `train` all read this one table. Adding
 //! an algorithm is its module plus one line in [`ALGORITHMS`] (and, if it has tuned
-//! settings, TOML files under `rl/presets/<name>/`).
+//! settings, TOML files under `rl/presets/<name>/`). An algorithm written outside this crate
+//! is added at run time with [`register`]; from then on [`algorithm`], [`algorithms`],
+//! `train --algo` ([`crate::cli::run`]), reproduction cells and `delayrl list` find it as
+//! they find the built-in ones (the `new_algorithm` example).
 //!
 //! Presets are data: `rl/presets/<algo>/default.toml` holds the algorithm's run settings,
 //! `rl/presets/<algo>/<env>.toml` those tuned for one env (by its base name), each with its
@@ -134,10 +137,53 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::dtcorl::DTCORL,
 ];
 
-/// The algorithms that learn from a dataset (their `[trainer]` is the offline loop's).
-pub fn offline_algorithms() -> Vec<&'static str> {
+/// The algorithms registered at run time by [`register`], after the built-in [`ALGORITHMS`].
+static REGISTERED: std::sync::RwLock<Vec<&'static Algorithm>> = std::sync::RwLock::new(Vec::new());
+
+/// Adds an algorithm written outside this crate to the registry of this process, so that
+/// `train --algo NAME` and everything else that looks algorithms up finds it. Its name must
+/// be new; it takes no presets from `rl/presets/` (its config types' defaults are its
+/// settings, `--config` files layer on them as for any algorithm).
+pub fn register(algorithm: &'static Algorithm) -> Result<(), RlError> {
+    let name = algorithm.name;
+    let valid = !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_');
+    if !valid {
+        return Err(RlError::config(format!(
+            "register: algorithm name `{name}` must be lowercase letters, digits, - and _"
+        )));
+    }
+    let mut registered = REGISTERED.write().unwrap_or_else(|e| e.into_inner());
+    if ALGORITHMS
+        .iter()
+        .chain(registered.iter())
+        .any(|a| a.name == name)
+    {
+        return Err(RlError::config(format!(
+            "register: an algorithm named `{name}` is already registered"
+        )));
+    }
+    registered.push(algorithm);
+    Ok(())
+}
+
+/// Every algorithm: the built-in [`ALGORITHMS`], then those added by [`register`] in the
+/// order they were added.
+pub fn algorithms() -> Vec<&'static Algorithm> {
+    let registered = REGISTERED.read().unwrap_or_else(|e| e.into_inner());
     ALGORITHMS
         .iter()
+        .copied()
+        .chain(registered.iter().copied())
+        .collect()
+}
+
+/// The algorithms that learn from a dataset (their `[trainer]` is the offline loop's).
+pub fn offline_algorithms() -> Vec<&'static str> {
+    algorithms()
+        .into_iter()
         .filter(|a| {
             (a.resolve)(&Table::new(), &Table::new())
                 .is_ok_and(|(trainer, _)| trainer.contains_key("dataset"))
@@ -148,17 +194,14 @@ pub fn offline_algorithms() -> Vec<&'static str> {
 
 /// The registered algorithm `name`, or an error listing them.
 pub fn algorithm(name: &str) -> Result<&'static Algorithm, RlError> {
-    ALGORITHMS
-        .iter()
-        .copied()
-        .find(|a| a.name == name)
-        .ok_or_else(|| {
-            let names: Vec<&str> = ALGORITHMS.iter().map(|a| a.name).collect();
-            RlError::config(format!(
-                "unknown algorithm `{name}` (known: {})",
-                names.join(", ")
-            ))
-        })
+    let all = algorithms();
+    all.iter().copied().find(|a| a.name == name).ok_or_else(|| {
+        let names: Vec<&str> = all.iter().map(|a| a.name).collect();
+        RlError::config(format!(
+            "unknown algorithm `{name}` (known: {})",
+            names.join(", ")
+        ))
+    })
 }
 
 impl Algorithm {
@@ -296,20 +339,17 @@ pub fn ensemble_of(kind: &str, base: &str) -> Result<&'static Algorithm, RlError
         )));
     }
     let name = format!("{kind}-{base}");
-    ALGORITHMS
-        .iter()
-        .copied()
-        .find(|a| a.name == name)
-        .ok_or_else(|| {
-            let bases: Vec<&str> = ALGORITHMS
-                .iter()
-                .filter_map(|a| a.name.strip_prefix(kind)?.strip_prefix('-'))
-                .collect();
-            RlError::config(format!(
-                "--ensemble {kind}: {base} has no {kind} version (those that have one: {})",
-                bases.join(", ")
-            ))
-        })
+    let all = algorithms();
+    all.iter().copied().find(|a| a.name == name).ok_or_else(|| {
+        let bases: Vec<&str> = all
+            .iter()
+            .filter_map(|a| a.name.strip_prefix(kind)?.strip_prefix('-'))
+            .collect();
+        RlError::config(format!(
+            "--ensemble {kind}: {base} has no {kind} version (those that have one: {})",
+            bases.join(", ")
+        ))
+    })
 }
 
 /// The method whose presets an algorithm starts from: an ensemble version's base
@@ -320,7 +360,7 @@ pub fn preset_base(name: &str) -> Option<&'static Algorithm> {
         let base = ["aug-", "belief-"]
             .iter()
             .find_map(|p| name.strip_prefix(p))?;
-        ALGORITHMS.iter().copied().find(|a| a.name == base)
+        algorithms().into_iter().find(|a| a.name == base)
     })
 }
 
@@ -329,7 +369,7 @@ pub fn ensemble_base(name: &str) -> Option<&'static Algorithm> {
     let base = ENSEMBLES
         .iter()
         .find_map(|kind| name.strip_prefix(kind)?.strip_prefix('-'))?;
-    ALGORITHMS.iter().copied().find(|a| a.name == base)
+    algorithms().into_iter().find(|a| a.name == base)
 }
 
 /// Builds the off-policy loop around the learner `make` builds for the env's dimensions.
