@@ -7,6 +7,7 @@ pub mod adrl_toy;
 pub mod check;
 pub mod classic;
 pub mod compass_gait;
+pub mod contract;
 pub mod core;
 pub mod delay;
 pub mod industrial_benchmark;

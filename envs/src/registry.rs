@@ -73,8 +73,45 @@ fn biped_options() -> Vec<EnvOption> {
     ]
 }
 
-/// Every registered environment with its options.
+/// Builds an env registered with [`register_env`] from its parsed spec (read its options
+/// with [`EnvSpec::option`]; the delay options are the delay layer's and never reach it).
+pub type EnvBuilder = fn(&EnvSpec) -> Result<Box<dyn Env>, EnvError>;
+
+/// Envs registered at run time, after the built-in ones.
+static REGISTERED: std::sync::RwLock<Vec<(EnvInfo, EnvBuilder)>> =
+    std::sync::RwLock::new(Vec::new());
+
+/// Adds an env written outside this crate to this process's catalogue: from then on
+/// `EnvSpec::parse("name:key=value,…")` accepts it with its documented options and every
+/// delay option, `build_env` / `build_agent_env` build it (behind the delay layer), and
+/// `delayrl list` shows it. The name must be new.
+pub fn register_env(info: EnvInfo, build: EnvBuilder) -> Result<(), EnvError> {
+    let mut registered = REGISTERED.write().unwrap_or_else(|e| e.into_inner());
+    if builtin_catalogue()
+        .iter()
+        .chain(registered.iter().map(|(i, _)| i))
+        .any(|i| i.name == info.name)
+    {
+        return Err(config_error(
+            info.name,
+            "register_env: an environment of that name is already registered".into(),
+        ));
+    }
+    registered.push((info, build));
+    Ok(())
+}
+
+/// Every registered environment with its options: the built-in ones, then those added by
+/// [`register_env`].
 pub fn catalogue() -> Vec<EnvInfo> {
+    let registered = REGISTERED.read().unwrap_or_else(|e| e.into_inner());
+    let mut all = builtin_catalogue();
+    all.extend(registered.iter().map(|(info, _)| info.clone()));
+    all
+}
+
+/// The environments this crate has.
+fn builtin_catalogue() -> Vec<EnvInfo> {
     vec![
         EnvInfo {
             name: "acrobot",
@@ -369,6 +406,12 @@ impl EnvSpec {
         })
     }
 
+    /// The value of option `key` parsed as `T` (the last one given wins), or `default` when
+    /// the spec does not set it; an unparsable value is an error naming the option.
+    pub fn option<T: std::str::FromStr>(&self, key: &str, default: T) -> Result<T, EnvError> {
+        self.get(key, default)
+    }
+
     fn get<T: std::str::FromStr>(&self, key: &str, default: T) -> Result<T, EnvError> {
         match self.options.iter().rev().find(|(k, _)| k == key) {
             None => Ok(default),
@@ -527,7 +570,13 @@ impl EnvSpec {
                 cfg.horizon = self.get("horizon", cfg.horizon)?;
                 Box::new(Lqr::new(cfg)?)
             }
-            other => return Err(config_error(other, "not buildable".into())),
+            other => {
+                let registered = REGISTERED.read().unwrap_or_else(|e| e.into_inner());
+                return match registered.iter().find(|(info, _)| info.name == other) {
+                    Some((_, build)) => build(self),
+                    None => Err(config_error(other, "not buildable".into())),
+                };
+            }
         })
     }
 

@@ -307,3 +307,16 @@ fn monotone_random_delays_from_a_spec() {
         AgentEnv::Constant(_)
     ));
 }
+
+/// Every env of the catalogue keeps the Gymnasium-shaped contract (`envs::contract`), from
+/// two seeds; the check itself fails on an env that breaks it (`contract.rs`'s own test).
+#[test]
+fn every_env_in_the_catalogue_keeps_the_contract() {
+    for info in envs::catalogue() {
+        let spec = envs::EnvSpec::parse(info.name).unwrap();
+        for seed in [3, 11] {
+            let report = envs::contract::check_contract(&|| spec.build_env(), seed).unwrap();
+            assert!(report.passed(), "{report}");
+        }
+    }
+}

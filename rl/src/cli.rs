@@ -152,13 +152,18 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Replay reference files (Gymnasium's recorded data) and report deviations.
+    /// Check an env: without --reference, the Gymnasium-shaped contract every env keeps
+    /// (seeding, spaces, time limits, invalid actions, set_state; `envs::contract`) on the
+    /// env of any spec; with --reference, replay reference files (Gymnasium's recorded data)
+    /// and report deviations.
     CheckEnv {
-        #[arg(long, value_parser = ["acrobot", "acrobot-nips", "cartpole", "pendulum", "ib", "hopper", "walker2d", "halfcheetah"])]
+        /// An env spec (`delayrl list`); with --reference one of acrobot, acrobot-nips,
+        /// cartpole, pendulum, ib, hopper, walker2d, halfcheetah.
+        #[arg(long)]
         env: String,
         /// Reference files: JSONL (single steps, episodes or derivative rows), or for the
         /// walkers MuJoCo's fixture JSON (walkers/mujoco-dynamics-fixtures.json or its parts).
-        #[arg(long, required = true, num_args = 1..)]
+        #[arg(long, num_args = 1..)]
         reference: Vec<PathBuf>,
     },
 }
@@ -954,6 +959,39 @@ where
             }
         }
         Command::CheckEnv { env, reference } => {
+            if reference.is_empty() {
+                let spec = match EnvSpec::parse(&env) {
+                    Ok(spec) => spec,
+                    Err(e) => return fail(e),
+                };
+                return match envs::contract::check_contract(&|| spec.build_env(), 0) {
+                    Ok(report) => {
+                        print!("{report}");
+                        if report.passed() {
+                            ExitCode::SUCCESS
+                        } else {
+                            ExitCode::from(1)
+                        }
+                    }
+                    Err(e) => fail(e),
+                };
+            }
+            const REPLAYABLE: [&str; 8] = [
+                "acrobot",
+                "acrobot-nips",
+                "cartpole",
+                "pendulum",
+                "ib",
+                "hopper",
+                "walker2d",
+                "halfcheetah",
+            ];
+            if !REPLAYABLE.contains(&env.as_str()) {
+                return fail(format!(
+                    "check-env --env {env} --reference: reference files exist only for {}",
+                    REPLAYABLE.join(", ")
+                ));
+            }
             let mut all_ok = true;
             for path in &reference {
                 if matches!(env.as_str(), "hopper" | "walker2d" | "halfcheetah") {

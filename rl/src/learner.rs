@@ -50,6 +50,14 @@ pub trait Policy {
         clock: Clock,
         rng: &mut Xoshiro256PlusPlus,
     ) -> Action;
+
+    /// The greedy (evaluation) action at `view`, the one-call form for using a trained
+    /// policy (SB3's `predict(obs, deterministic=True)`): `act` in [`Mode::Greedy`] with a
+    /// fixed RNG, which a deterministic greedy action does not draw from.
+    fn predict(&mut self, view: &AgentView) -> Action {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+        self.act(view, Mode::Greedy, Clock::default(), &mut rng)
+    }
 }
 
 /// A privileged acting protocol (see the module docs). `mode()` names it; a run records the

@@ -169,6 +169,36 @@ pub fn register(algorithm: &'static Algorithm) -> Result<(), RlError> {
     Ok(())
 }
 
+/// Presets added at run time by [`register_preset`]: (algorithm, env base name or
+/// "default", TOML text).
+type PresetEntry = (&'static str, &'static str, &'static str);
+static REGISTERED_PRESETS: std::sync::RwLock<Vec<PresetEntry>> = std::sync::RwLock::new(Vec::new());
+
+/// Adds a preset for an algorithm of one's own, as a `rl/presets/<algo>/<env>.toml` file
+/// would: `env` is an env's base name (`pendulum`) or `"default"`, `toml` its `[trainer]` /
+/// `[agent]` tables. Layered as the built-in presets are (defaults < `default` < the env's);
+/// checked when a run uses it.
+pub fn register_preset(
+    algo: &'static str,
+    env: &'static str,
+    toml: &'static str,
+) -> Result<(), RlError> {
+    let mut presets = REGISTERED_PRESETS
+        .write()
+        .unwrap_or_else(|e| e.into_inner());
+    if PRESETS
+        .iter()
+        .chain(presets.iter())
+        .any(|(a, e, _)| *a == algo && *e == env)
+    {
+        return Err(RlError::config(format!(
+            "register_preset: {algo} already has a `{env}` preset"
+        )));
+    }
+    presets.push((algo, env, toml));
+    Ok(())
+}
+
 /// Every algorithm: the built-in [`ALGORITHMS`], then those added by [`register`] in the
 /// order they were added.
 pub fn algorithms() -> Vec<&'static Algorithm> {
@@ -400,8 +430,10 @@ include!(concat!(env!("OUT_DIR"), "/presets.rs"));
 
 /// The preset text of `algo` for `env` ("default" for the algorithm's own), if any.
 pub fn preset_text(algo: &str, env: &str) -> Option<&'static str> {
+    let registered = REGISTERED_PRESETS.read().unwrap_or_else(|e| e.into_inner());
     PRESETS
         .iter()
+        .chain(registered.iter())
         .find(|(a, e, _)| *a == algo && *e == env)
         .map(|(_, _, t)| *t)
 }
