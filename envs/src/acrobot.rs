@@ -27,7 +27,10 @@ const I1: f64 = 1.0;
 const I2: f64 = 1.0;
 const G: f64 = 9.8;
 const DT: f64 = 0.2;
+/// Velocity bound of the first joint, ω1 ∈ [−4π, 4π] rad/s: ω1 is clipped to it after each
+/// step (acrobot.md §5) and it bounds the observation space.
 pub const MAX_VEL_1: f64 = 4.0 * PI;
+/// Velocity bound of the second joint, ω2 ∈ [−9π, 9π] rad/s, clipped like [`MAX_VEL_1`].
 pub const MAX_VEL_2: f64 = 9.0 * PI;
 const TORQUES: [f64; 3] = [-1.0, 0.0, 1.0];
 
@@ -40,8 +43,11 @@ pub enum AcrobotVariant {
     Nips,
 }
 
+/// Settings of [`Acrobot`]; the default is Gymnasium's Acrobot-v1 (book equations, no torque
+/// noise, 500 steps).
 #[derive(Clone, Debug)]
 pub struct AcrobotConfig {
+    /// Equations of motion (default [`AcrobotVariant::Book`]).
     pub variant: AcrobotVariant,
     /// Torque noise U(±max) added on every step; 0 = deterministic (Acrobot-v1).
     pub torque_noise_max: f64,
@@ -59,6 +65,8 @@ impl Default for AcrobotConfig {
     }
 }
 
+/// The Acrobot environment: observation [cos θ1, sin θ1, cos θ2, sin θ2, ω1, ω2], 3 discrete
+/// actions (torque −1, 0, +1 on the middle joint), state (θ1, θ2, ω1, ω2).
 pub struct Acrobot {
     cfg: AcrobotConfig,
     name: String,
@@ -117,6 +125,8 @@ fn wrap(mut x: f64) -> f64 {
 }
 
 impl Acrobot {
+    /// Builds the env named `Acrobot-v1` (or `Acrobot-v1 (nips)`); it must be reset before the
+    /// first step. Errors if `torque_noise_max` is negative or not finite.
     pub fn new(cfg: AcrobotConfig) -> Result<Self, EnvError> {
         let name = match cfg.variant {
             AcrobotVariant::Book => "Acrobot-v1",

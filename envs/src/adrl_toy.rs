@@ -19,15 +19,19 @@ use crate::core::{Action, Env, EnvError, EpisodeClock, Space, Step, check_state,
 /// The paper's horizon.
 pub const HORIZON: usize = 100;
 
+/// Which of the paper's two toy MDPs (module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ToyKind {
+    /// State (k, last action), reward 1 at k = 100 iff the last action was A.
     Deterministic,
     /// With the stochasticity p (0.1 in the paper).
     Stochastic {
+        /// Probability in [0, 1] that the matching action stays (and the other switches).
         p: f64,
     },
 }
 
+/// One of the AD-RL toy MDPs as an [`Env`]: 2 discrete actions, horizon [`HORIZON`].
 pub struct AdrlToy {
     kind: ToyKind,
     /// (k, last action) or (state, unused).
@@ -37,6 +41,8 @@ pub struct AdrlToy {
 }
 
 impl AdrlToy {
+    /// Builds the toy; it must be reset before the first step. Errors if a stochastic `p` is not
+    /// in [0, 1].
     pub fn new(kind: ToyKind) -> Result<Self, EnvError> {
         if let ToyKind::Stochastic { p } = kind
             && !(0.0..=1.0).contains(&p)

@@ -18,21 +18,31 @@ use crate::industrial_benchmark::dynamics::{IbState, Ids};
 use crate::industrial_benchmark::random::{ReplayIbRandom, Role};
 use crate::registry::EnvSpec;
 
+/// Largest state deviation allowed for an Acrobot derivative row or a single step from a set
+/// state (absolute, per component).
 pub const SINGLE_STEP_TOL: f64 = 1e-12;
+/// Largest state deviation allowed at any step of an episode replayed closed-loop (absolute, per
+/// component); also the IB and walker trajectory tolerance.
 pub const EPISODE_TOL: f64 = 1e-9;
 
 /// What a replay found.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CheckReport {
+    /// Reference rows replayed (for an IB file: step lines, without the header).
     pub rows: usize,
+    /// Largest absolute deviation of any state component over all rows.
     pub max_state_dev: f64,
+    /// Largest absolute deviation of any observation component, before f32 rounding.
     pub max_obs_dev: f64,
+    /// Largest absolute reward deviation.
     pub max_reward_dev: f64,
     /// Rows whose flags, length, return, observation or tolerance did not match.
     pub failures: Vec<String>,
 }
 
 impl CheckReport {
+    /// True when no row failed (the deviations are already judged against the tolerances in
+    /// `failures`).
     pub fn passed(&self) -> bool {
         self.failures.is_empty()
     }
@@ -380,15 +390,18 @@ pub fn check_file(name: &str, path: &std::path::Path) -> Result<CheckReport, Str
 /// One part of a walker-fixture replay.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SectionCheck {
+    /// Human-readable name of the part, e.g. `free flight, euler: 200 simulation steps`.
     pub section: String,
     /// Values or steps compared.
     pub items: usize,
     /// Largest deviation, max |ours − MuJoCo| / max(1, |MuJoCo|).
     pub max_dev: f64,
+    /// The largest `max_dev` this section may have (walkers.md's tolerance for its kind).
     pub tolerance: f64,
 }
 
 impl SectionCheck {
+    /// True when `max_dev` is within `tolerance`.
     pub fn passed(&self) -> bool {
         self.max_dev <= self.tolerance
     }

@@ -36,6 +36,7 @@ pub struct CompassGaitParams {
     pub a: f64,
     /// Leg mass point to hip (m); the leg length is `a + b`.
     pub b: f64,
+    /// Gravitational acceleration (m/s²), 9.81 by default.
     pub gravity: f64,
     /// Each leg's moment of inertia about its mass point (0 in the classic model).
     pub leg_inertia: f64,
@@ -62,6 +63,7 @@ pub type GaitState = [f64; 4];
 pub const ARMING_DELTA: f64 = 0.1;
 
 impl CompassGaitParams {
+    /// Leg length l = a + b (m), foot to hip.
     pub fn leg_length(&self) -> f64 {
         self.a + self.b
     }
@@ -158,6 +160,7 @@ impl CompassGaitParams {
         [pre[1], pre[0], w_st, w_sw]
     }
 
+    /// Kinetic energy ½ q̇ᵀ M(q) q̇ (J) of the swing-phase state `s`.
     pub fn kinetic_energy(&self, s: &GaitState) -> f64 {
         let mm = self.mass_matrix(s);
         let (w_st, w_sw) = (s[2], s[3]);
@@ -213,6 +216,7 @@ pub enum Fall {
 /// The swing phase in progress: integrates with RK4 and stops exactly at heel strike.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Swing {
+    /// `(θ_st, θ_sw, ω_st, ω_sw)` now (rad, rad/s).
     pub state: GaitState,
     /// Time since the last heel strike (s).
     pub time: f64,
@@ -227,8 +231,10 @@ pub enum SwingEnd {
     Elapsed,
     /// Heel strike after `after` seconds of the interval; `swing.state` is the pre-impact state.
     HeelStrike {
+        /// Seconds into the interval at which the swing foot touched the slope.
         after: f64,
     },
+    /// The walker fell during the interval; how is in the [`Fall`].
     Fell(Fall),
 }
 
@@ -338,8 +344,11 @@ fn locate_event(f: impl Fn(f64) -> f64, h: f64) -> f64 {
 /// One walking step of the step-to-step map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WalkingStep {
+    /// State just before heel strike (legs still labelled as during the step).
     pub pre_impact: GaitState,
+    /// State just after heel strike, with the legs' labels swapped: the start of the next step.
     pub post_impact: GaitState,
+    /// Duration of the step, from the previous heel strike to this one (s).
     pub period: f64,
     /// Distance between the feet at heel strike, along the slope (m).
     pub step_length: f64,
@@ -394,6 +403,7 @@ pub fn from_section(x: &[f64; 3], slope: f64) -> GaitState {
 /// A period-one gait with its local stability.
 #[derive(Clone, Debug)]
 pub struct FixedPoint {
+    /// The walking step from the fixed point (its post-impact state is the fixed point itself).
     pub step: WalkingStep,
     /// Jacobian of the section map at the fixed point (central differences).
     pub jacobian: [[f64; 3]; 3],
@@ -402,6 +412,7 @@ pub struct FixedPoint {
 }
 
 impl FixedPoint {
+    /// Spectral radius of the section map's Jacobian: the gait is locally stable when it is < 1.
     pub fn max_abs_eigenvalue(&self) -> f64 {
         self.eigenvalues
             .iter()
@@ -527,11 +538,14 @@ fn parse_action(env: &str, action: &Action, max_torque: f64) -> Result<f64, EnvE
     Ok(action.to_f64()[0].clamp(-max_torque, max_torque))
 }
 
+/// Settings of [`CompassGait`]; the default is the classic walker on a 3° slope, 1,000 steps.
 #[derive(Clone, Debug)]
 pub struct CompassGaitConfig {
+    /// Physical parameters (default: §12.2's classic walker).
     pub params: CompassGaitParams,
     /// Slope angle γ (rad); 3° by default.
     pub slope: f64,
+    /// Time limit in control steps of [`CONTROL_PERIOD`] (default 1,000, i.e. 10 s).
     pub max_episode_steps: Option<usize>,
 }
 
@@ -593,11 +607,15 @@ pub struct CompassGait {
     clock: EpisodeClock,
 }
 
+/// Time between two actions of [`CompassGait`] (s): 10 RK4 steps of [`RK4_STEP`].
 pub const CONTROL_PERIOD: f64 = 0.01;
 const MAX_TORQUE: f64 = 5.0;
 const NAME: &str = "CompassGait";
 
 impl CompassGait {
+    /// Builds the env and finds the passive gait its resets are drawn around; it must be reset
+    /// before the first step. Errors if a mass, length or gravity is not positive, the inertia is
+    /// negative, the slope is outside (0, 0.2) rad, or no passive gait is found on the slope.
     pub fn new(cfg: CompassGaitConfig) -> Result<Self, EnvError> {
         validate(NAME, &cfg.params, cfg.slope)?;
         let passive = passive_gait(&cfg.params, cfg.slope)
@@ -790,13 +808,17 @@ impl Env for CompassGait {
     }
 }
 
+/// Settings of [`CompassGaitReturnMap`]; the default is the classic walker on 3° ± 1°, 100
+/// steps.
 #[derive(Clone, Debug)]
 pub struct ReturnMapConfig {
+    /// Physical parameters (default: §12.2's classic walker).
     pub params: CompassGaitParams,
     /// Nominal slope γ₀ (rad); its passive gait is the target x*.
     pub slope: f64,
     /// Each step's slope is γ₀ + U(±slope_noise) (rad).
     pub slope_noise: f64,
+    /// Time limit in walking steps (default 100).
     pub max_episode_steps: Option<usize>,
 }
 
@@ -830,6 +852,9 @@ const MAP_NAME: &str = "CompassGaitReturnMap";
 const MAP_MAX_TORQUE: f64 = 2.0;
 
 impl CompassGaitReturnMap {
+    /// Builds the env and finds the target x* (the passive gait on the nominal slope); it must be
+    /// reset before the first step. Errors as [`CompassGait::new`] does, and if `slope_noise` is
+    /// not in [0, slope).
     pub fn new(cfg: ReturnMapConfig) -> Result<Self, EnvError> {
         validate(MAP_NAME, &cfg.params, cfg.slope)?;
         if !(cfg.slope_noise >= 0.0 && cfg.slope_noise < cfg.slope) {

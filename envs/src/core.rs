@@ -19,7 +19,12 @@ pub enum Space {
     /// Integers `0..n`.
     Discrete(usize),
     /// A box of reals with per-dimension bounds (may be ±inf).
-    Box { low: Vec<f64>, high: Vec<f64> },
+    Box {
+        /// Lower bound of each dimension (may be −inf).
+        low: Vec<f64>,
+        /// Upper bound of each dimension (may be +inf); same length as `low`.
+        high: Vec<f64>,
+    },
 }
 
 impl Space {
@@ -79,8 +84,12 @@ impl Space {
 /// produce f32.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Action {
+    /// An index into a [`Space::Discrete`] of `n` actions, in `0..n`.
     Discrete(usize),
+    /// A continuous action in single precision, one value per box dimension (what agents emit).
     F32(Vec<f32>),
+    /// A continuous action in double precision, one value per box dimension (the reference
+    /// replays of [`check`](crate::check) with float64 actions, the walkers' no-op).
     F64(Vec<f64>),
 }
 
@@ -108,7 +117,9 @@ impl fmt::Display for Action {
 /// The result of one step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Step {
+    /// The observation after the step, laid out as the env's observation space.
     pub obs: Vec<f32>,
+    /// The reward of the transition just taken.
     pub reward: f64,
     /// A true terminal state of the MDP: do not bootstrap through it.
     pub terminated: bool,
@@ -116,12 +127,39 @@ pub struct Step {
     pub truncated: bool,
 }
 
+/// Why an environment refused a call; every variant names the environment (its
+/// [`Env::name`]) so a message from deep inside a wrapper stack still says which env spoke.
 #[derive(Clone, Debug, PartialEq)]
 pub enum EnvError {
-    InvalidAction { env: String, message: String },
-    NeedsReset { env: String },
-    InvalidState { env: String, message: String },
-    InvalidConfig { env: String, message: String },
+    /// The action had the wrong kind or length, a non-finite component, or an out-of-range
+    /// discrete index; the env's state is unchanged.
+    InvalidAction {
+        /// Name of the refusing environment.
+        env: String,
+        /// What was wrong with the action, quoting the value.
+        message: String,
+    },
+    /// `step` was called after the episode terminated or was truncated, or before the first
+    /// `reset`.
+    NeedsReset {
+        /// Name of the refusing environment.
+        env: String,
+    },
+    /// `set_state` got a vector of the wrong length or with a non-finite component.
+    InvalidState {
+        /// Name of the refusing environment.
+        env: String,
+        /// What was wrong with the state.
+        message: String,
+    },
+    /// A constructor or the registry refused a configuration (bad option value, unknown
+    /// option, inconsistent shapes).
+    InvalidConfig {
+        /// Name of the environment being built.
+        env: String,
+        /// What was wrong with the configuration.
+        message: String,
+    },
 }
 
 impl fmt::Display for EnvError {
@@ -146,11 +184,17 @@ impl std::error::Error for EnvError {}
 pub trait Env: Send {
     /// Registered name, e.g. `Acrobot-v1`.
     fn name(&self) -> &str;
+    /// The space observations live in: [`reset`](Env::reset) and [`step`](Env::step) return
+    /// vectors of its [`dim`](Space::dim).
     fn observation_space(&self) -> Space;
+    /// The space [`step`](Env::step) accepts actions from.
     fn action_space(&self) -> Space;
     /// Starts an episode. `Some(seed)` reseeds the env's generator (Gymnasium's
     /// `reset(seed=...)`); `None` continues its stream.
     fn reset(&mut self, seed: Option<u64>) -> Vec<f32>;
+    /// Advances one step under `action`. Errors with [`EnvError::InvalidAction`] (state
+    /// unchanged) for an action outside the rules of the module docs, and with
+    /// [`EnvError::NeedsReset`] after the episode ended.
     fn step(&mut self, action: &Action) -> Result<Step, EnvError>;
     /// The full Markov state (f64).
     fn state(&self) -> Vec<f64>;
@@ -182,12 +226,15 @@ pub trait Env: Send {
 /// Gymnasium's `TimeLimit` plus the episode-over guard, shared by every env.
 #[derive(Clone, Debug)]
 pub struct EpisodeClock {
+    /// The time limit in steps; `None` = no limit.
     pub limit: Option<usize>,
     steps: usize,
     over: bool,
 }
 
 impl EpisodeClock {
+    /// A clock with the time limit `limit`, in the "episode over" state: the env must be
+    /// reset before its first step.
     pub fn new(limit: Option<usize>) -> Self {
         // an env is usable only after reset
         EpisodeClock {
@@ -196,6 +243,7 @@ impl EpisodeClock {
             over: true,
         }
     }
+    /// Starts a new episode: zero steps taken, stepping allowed.
     pub fn reset(&mut self) {
         self.steps = 0;
         self.over = false;
@@ -215,6 +263,7 @@ impl EpisodeClock {
         self.over = terminated || truncated;
         truncated
     }
+    /// Steps taken since the last [`reset`](EpisodeClock::reset).
     pub fn steps(&self) -> usize {
         self.steps
     }

@@ -1,5 +1,6 @@
 //! Pure-Rust environments that match their reference implementations exactly, in the
 //! Gymnasium API shape (see [`core`]).
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod acrobot;

@@ -21,17 +21,25 @@ const X_THRESHOLD: f64 = 2.4;
 /// 12° as ((12·2)·π)/360; `12f64.to_radians()` is one ulp larger (classic-control.md §A2).
 pub const THETA_THRESHOLD: f64 = 0.209_439_510_239_319_53;
 
+/// How a CartPole step integrates the accelerations over 0.02 s (Gymnasium's
+/// `kinematics_integrator`, classic-control.md §A5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
+    /// Explicit Euler: positions move with the old velocities (Gymnasium's default, `euler`).
     Euler,
+    /// Semi-implicit Euler: velocities first, then positions with the new velocities
+    /// (`semi-implicit`).
     SemiImplicitEuler,
 }
 
+/// Settings of [`CartPole`]; the default is CartPole-v1 (Euler, +1 reward, 500 steps).
 #[derive(Clone, Debug)]
 pub struct CartPoleConfig {
+    /// Integration scheme (default [`Integrator::Euler`]).
     pub integrator: Integrator,
     /// 0 per step and −1 on termination instead of +1 per step.
     pub sutton_barto_reward: bool,
+    /// Time limit (CartPole-v1: 500).
     pub max_episode_steps: Option<usize>,
 }
 
@@ -45,6 +53,8 @@ impl Default for CartPoleConfig {
     }
 }
 
+/// The CartPole environment: state and observation (x, ẋ, θ, θ̇), 2 discrete actions (push
+/// −10 N, +10 N).
 pub struct CartPole {
     cfg: CartPoleConfig,
     state: [f64; 4],
@@ -53,6 +63,7 @@ pub struct CartPole {
 }
 
 impl CartPole {
+    /// Builds the env `CartPole-v1`; it must be reset before the first step.
     pub fn new(cfg: CartPoleConfig) -> Self {
         let limit = cfg.max_episode_steps;
         CartPole {

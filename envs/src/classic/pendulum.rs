@@ -23,10 +23,12 @@ const MAX_SPEED: f64 = 8.0;
 const MAX_TORQUE: f64 = 2.0;
 const DT: f64 = 0.05;
 
+/// Settings of [`Pendulum`]; the default is Pendulum-v1 (g = 10, 200 steps).
 #[derive(Clone, Debug)]
 pub struct PendulumConfig {
     /// Gravity (Pendulum-v1: 10.0).
     pub g: f64,
+    /// Time limit (Pendulum-v1: 200); the only way an episode ends.
     pub max_episode_steps: Option<usize>,
 }
 
@@ -39,6 +41,8 @@ impl Default for PendulumConfig {
     }
 }
 
+/// The Pendulum swing-up environment: state (θ, θ̇), observation [cos θ, sin θ, θ̇], one
+/// continuous torque in [−2, 2] N·m, reward −(θ² + 0.1·θ̇² + 0.001·u²) with θ normalised.
 pub struct Pendulum {
     cfg: PendulumConfig,
     state: [f64; 2],
@@ -68,6 +72,8 @@ fn angle_normalize(x: f64) -> f64 {
 }
 
 impl Pendulum {
+    /// Builds the env `Pendulum-v1`; it must be reset before the first step. Errors if `g` is not
+    /// finite.
     pub fn new(cfg: PendulumConfig) -> Result<Self, EnvError> {
         if !(cfg.g.is_finite()) {
             return Err(EnvError::InvalidConfig {

@@ -27,6 +27,8 @@ use rand::{RngExt, SeedableRng};
 use super::wrapper::AgentView;
 use crate::core::{Action, Env, EnvError, Space, check_continuous, discrete_action};
 
+/// The delay ranges of a [`RandomDelayEnv`], each a half-open (min, sup) in steps with
+/// min < sup.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomDelayConfig {
     /// Observation travel times U{min..sup−1}.
@@ -38,13 +40,20 @@ pub struct RandomDelayConfig {
 /// One random-delay step as the agent experiences it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomDelayStep {
+    /// What the agent sees now: the received observation, its age α as `delay`, the last K sent
+    /// actions and (κ, β) in `kappa_beta`.
     pub view: AgentView,
     /// The rewards of every transition newly received (0 for a repeated observation).
     pub reward: f64,
+    /// The env's true termination, arriving with the observation that carries it.
     pub terminated: bool,
+    /// The time-limit truncation, arriving like `terminated`.
     pub truncated: bool,
-    /// rlrd's (κ, β) for the received observation.
+    /// rlrd's κ for the received observation: the buffer index (newest = 0) of the action
+    /// to be applied next when it was produced.
     pub kappa: usize,
+    /// rlrd's β for the received observation: the buffer index of the action that produced
+    /// it.
     pub beta: usize,
 }
 
@@ -59,6 +68,8 @@ struct Packet {
     arrival: i64,
 }
 
+/// An env with random observation and action delays and monotone arrival (module docs); it
+/// must be reset before the first step.
 pub struct RandomDelayEnv {
     env: Box<dyn Env>,
     cfg: RandomDelayConfig,
@@ -81,6 +92,7 @@ pub struct RandomDelayEnv {
 }
 
 impl RandomDelayEnv {
+    /// Wraps `env` with the delay ranges of `cfg`. Errors if a range has min ≥ sup.
     pub fn new(env: Box<dyn Env>, cfg: RandomDelayConfig) -> Result<Self, EnvError> {
         let name = format!(
             "{} (random delays obs {:?}, act {:?})",
@@ -115,12 +127,16 @@ impl RandomDelayEnv {
             applied: Vec::new(),
         })
     }
+    /// The inner env's name with the ranges, e.g. `Pendulum-v1 (random delays obs (0, 3), act
+    /// (0, 2))`.
     pub fn name(&self) -> &str {
         &self.name
     }
+    /// The inner env's action space.
     pub fn action_space(&self) -> &Space {
         &self.space
     }
+    /// The wrapped env.
     pub fn inner(&self) -> &dyn Env {
         self.env.as_ref()
     }
@@ -201,6 +217,8 @@ impl RandomDelayEnv {
         )
     }
 
+    /// Starts an episode and returns the first view: the buffers are filled as if the episode had
+    /// started K + 1 steps earlier with start actions (the no-op, else random) and copies of s₀.
     pub fn reset(&mut self, seed: Option<u64>) -> AgentView {
         if let Some(s) = seed {
             self.rng = Xoshiro256PlusPlus::seed_from_u64(s ^ 0x94D0_49BB_1331_11EB);
@@ -240,6 +258,9 @@ impl RandomDelayEnv {
         self.receive_observation().0
     }
 
+    /// Sends `action` and advances one step; returns what the agent receives. Errors with
+    /// [`EnvError::InvalidAction`] for an action outside the space and [`EnvError::NeedsReset`]
+    /// after the received observation carried the end of the episode.
     pub fn step(&mut self, action: &Action) -> Result<RandomDelayStep, EnvError> {
         if self.episode_over {
             return Err(EnvError::NeedsReset {

@@ -32,15 +32,19 @@ pub enum StochasticDelay {
     IidStaleness,
 }
 
+/// The delays of a [`DelayedEnv`] and how its episodes start (algorithms.md §0.2). Shorthand:
+/// [`DelayConfig::observation`] for a pure observation delay.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DelayConfig {
     /// Δo: steps between a state and its arrival (the bound k under `IidStaleness`).
     pub obs_delay: usize,
     /// Δa: steps between sending an action and its application.
     pub action_delay: usize,
+    /// How the views are filled before the history is real.
     pub start: StartPolicy,
     /// Δτ < Δ: also build AD-RL's auxiliary views from the same index in each transition.
     pub aux_delay: Option<usize>,
+    /// Whether the observation delay is constant or i.i.d. per decision.
     pub stochastic: StochasticDelay,
 }
 
@@ -64,6 +68,7 @@ impl DelayConfig {
 /// What the delayed agent may see at decision `t`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AgentView {
+    /// The decision index t (0 at reset; counts the agent's decisions, warm-up ones included).
     pub t: usize,
     /// ŝ_{t−Δ}, the newest state that has arrived (s₀ before any has).
     pub observed: Vec<f32>,
@@ -132,31 +137,42 @@ pub struct HindsightTransition {
     pub decision: isize,
     /// The env step k at which the action was applied.
     pub env_step: usize,
+    /// Whether a start action, a warm-up no-op or the agent chose `action`.
     pub source: Source,
     /// ŝ_d, the true state when a_d was applied.
     pub state: Vec<f32>,
+    /// a_d, the action applied at `env_step`.
     pub action: Action,
+    /// r_k, the reward of env step k.
     pub reward: f64,
     /// ŝ_{d+1}.
     pub next_state: Vec<f32>,
+    /// The env terminated at this step (a true terminal: do not bootstrap through `next_state`).
     pub terminated: bool,
+    /// The time limit ended the episode at this step (bootstrap through `next_state`).
     pub truncated: bool,
-    /// x_d and x_{d+1}, the agent's augmented states around the decision (empty for d < 0).
+    /// x_d, the agent's augmented state ([`AgentView::augmented`]) at the decision (empty
+    /// for d < 0).
     pub view: Vec<f32>,
+    /// x_{d+1}, the agent's augmented state at the next decision (empty for d + 1 < 0).
     pub next_view: Vec<f32>,
-    /// x^τ_d and x^τ_{d+1} with the auxiliary delay, if configured (empty for d < 0).
+    /// x^τ_d, the augmented state with the auxiliary delay Δτ, if configured (empty for
+    /// d < 0).
     pub aux_view: Option<Vec<f32>>,
+    /// x^τ_{d+1}, the auxiliary-delay augmented state at the next decision, if configured.
     pub aux_next_view: Option<Vec<f32>>,
 }
 
 /// One delayed step as the agent experiences it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DelayedStep {
+    /// What the agent sees at its next decision.
     pub view: AgentView,
     /// The reward of the transition that produced `view.observed` (0 while padding).
     pub reward: f64,
     /// The true termination, arriving with its state.
     pub terminated: bool,
+    /// The time-limit truncation, arriving with its state like `terminated`.
     pub truncated: bool,
     /// The learner's transition released at this step, if any.
     pub hindsight: Option<HindsightTransition>,
@@ -207,6 +223,7 @@ impl Privileged {
     pub fn grant(mode: &'static str) -> Self {
         Privileged { mode }
     }
+    /// The protocol name given to [`Privileged::grant`], recorded with the run.
     pub fn mode(&self) -> &'static str {
         self.mode
     }
@@ -223,6 +240,10 @@ pub struct PrivilegedView {
 }
 
 impl DelayedEnv {
+    /// Wraps `env` with the delays of `cfg`; the result must be reset before the first step.
+    /// Errors if Δ exceeds [`MAX_DELAY`] or reaches the env's time limit, if `IidStaleness` has
+    /// Δo = 0, if the auxiliary delay is not below Δ, or if `NoOpWarmup` is asked of an env
+    /// without a no-op action.
     pub fn new(env: Box<dyn Env>, cfg: DelayConfig) -> Result<Self, EnvError> {
         let name = format!(
             "{} (delay {}+{})",
@@ -287,15 +308,19 @@ impl DelayedEnv {
         })
     }
 
+    /// The inner env's name with the delays, e.g. `Pendulum-v1 (delay 3+2)` (Δo + Δa).
     pub fn name(&self) -> &str {
         &self.name
     }
+    /// The delay configuration the env was built with.
     pub fn config(&self) -> &DelayConfig {
         &self.cfg
     }
+    /// The inner env's action space (the agent sends actions from it, undelayed in shape).
     pub fn action_space(&self) -> &Space {
         &self.action_space
     }
+    /// The wrapped env, e.g. for its spaces, `figure` or `optimal_return`.
     pub fn inner(&self) -> &dyn Env {
         self.env.as_ref()
     }

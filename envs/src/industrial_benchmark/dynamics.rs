@@ -16,38 +16,62 @@ const WEIGHTS: [f64; 10] = [
 /// The complete Markov state plus the outputs of the last step (§2).
 #[derive(Clone, Debug, PartialEq)]
 pub struct IbState {
+    /// Setpoint (load) p ∈ [0, 100]; constant in the stationary mode.
     pub p: f64,
+    /// Velocity v ∈ [0, 100], the first steering variable (initially 50).
     pub v: f64,
+    /// Gain g ∈ [0, 100], the second steering variable (initially 50).
     pub g: f64,
+    /// Shift h ∈ [0, 100], the third steering variable (initially 50).
     pub h: f64,
     /// operational-cost history, o[0] the oldest
     pub o: [f64; 10],
+    /// Fatigue latent "hidden velocity" ∈ [0, 5] (§3.3).
     pub hv: f64,
+    /// Fatigue latent "hidden gain" ∈ [0, 5] (§3.3).
     pub hg: f64,
+    /// The goldstone mis-calibration sub-system's state (δ, ψ, φ) (§3.6).
     pub gs: Goldstone,
+    /// Length of the current setpoint sequence in steps, 1…99 (variable-setpoint mode, §3.1).
     pub seq_len: i64,
+    /// Steps done in the current setpoint sequence.
     pub seq_step: i64,
+    /// Setpoint change per step in the current sequence, in (−1, 1) (0 for a flat sequence).
     pub seq_rate: f64,
     /// true until the first step has filled the history
     pub init: bool,
     // outputs of the last step, not read by the next
+    /// Effective shift he ∈ [−1.5, 1.5], where the goldstone landscape is evaluated (§3.2).
     pub he: f64,
+    /// Effective velocity α ∈ [0, 1] (§3.3).
     pub ve: f64,
+    /// Effective gain β ∈ [0, 1] (§3.3).
     pub ge: f64,
+    /// Basic fatigue, before the amplification factor (§3.3).
     pub fb: f64,
+    /// Fatigue f, observable (§3.3).
     pub f: f64,
+    /// Current operational cost, exp(((2p + 2.5g) + 4v)/100) (§3.4).
     pub coc: f64,
+    /// Convolved operational cost: the history weighted onto its oldest five entries (§3.5).
     pub oc: f64,
+    /// Mis-calibration MC = −R_φ(he), at most 1 (§3.6).
     pub mc: f64,
+    /// Consumption c, observable: oc + 25·(1 − MC) plus level-dependent Gaussian noise (§3.7).
     pub c: f64,
+    /// Cost 3·f + c (§3.8).
     pub cost: f64,
+    /// The classic reward −cost (§3.8), unscaled.
     pub reward: f64,
 }
 
 /// `IDS`: the dynamics with their setpoint mode.
 #[derive(Clone, Debug)]
 pub struct Ids {
+    /// The complete Markov state and the last step's outputs.
     pub state: IbState,
+    /// True: the setpoint stays fixed (IBGym's only mode); false: it follows random sequences
+    /// (§3.1).
     pub stationary: bool,
 }
 

@@ -41,8 +41,11 @@ fn sign(x: f64) -> f64 {
 /// (δ, ψ, φ): domain, response, direction index.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Goldstone {
+    /// Domain δ ∈ {−1, +1}: the side of the safe zone last visited (initially +1).
     pub domain: i32,
+    /// System response ψ: +1 advantageous, −1 disadvantageous (initially +1).
     pub response: i32,
+    /// Direction index φ ∈ −6..=6, selecting the penalty landscape R_φ (initially 0).
     pub phi: i32,
 }
 

@@ -21,13 +21,16 @@ use crate::core::{
     discrete_action,
 };
 
+/// The action space (IBGym's `action_type`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum IbActions {
+    /// Three deltas (Δv, Δg, Δh), each clipped to [−1, 1] (IBGym's default).
     Continuous,
     /// 27 actions: index k -> (⌊k/9⌋ − 1, ⌊k/3⌋ mod 3 − 1, k mod 3 − 1).
     Discrete,
 }
 
+/// The reward IBGym reports (`reward_type`, industrial-benchmark.md §5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum IbReward {
     /// −(c + 3f)
@@ -36,13 +39,19 @@ pub enum IbReward {
     Delta,
 }
 
+/// Settings of [`IndustrialBenchmark`]; the default is IBGym's: setpoint 50, stationary,
+/// continuous actions, classic reward, 1,000 steps.
 #[derive(Clone, Debug)]
 pub struct IbConfig {
+    /// Setpoint p ∈ [0, 100] (the initial one in the variable mode); default 50.
     pub setpoint: f64,
     /// false: the variable setpoint of §3.1 (IDS only in the reference).
     pub stationary: bool,
+    /// Continuous deltas or 27 discrete actions (default continuous).
     pub actions: IbActions,
+    /// Classic or delta reward (default classic).
     pub reward: IbReward,
+    /// Time limit, reported as truncation (default 1,000).
     pub max_episode_steps: Option<usize>,
 }
 
@@ -67,6 +76,8 @@ pub fn discrete_delta(k: usize) -> [f64; 3] {
     ]
 }
 
+/// The Industrial Benchmark as an [`Env`] (module docs): observation `[p, v, g, h, f, c]`,
+/// no termination, a reset builds a new `IDS` from the env's generator.
 pub struct IndustrialBenchmark {
     cfg: IbConfig,
     ids: Ids,
@@ -76,6 +87,8 @@ pub struct IndustrialBenchmark {
 }
 
 impl IndustrialBenchmark {
+    /// Builds the env with the seed-0 generator; it must be reset before the first step. Errors
+    /// if the setpoint is outside [0, 100].
     pub fn new(cfg: IbConfig) -> Result<Self, EnvError> {
         if !(0.0..=100.0).contains(&cfg.setpoint) {
             return Err(EnvError::InvalidConfig {
@@ -107,6 +120,8 @@ impl IndustrialBenchmark {
     pub fn ids(&self) -> &Ids {
         &self.ids
     }
+    /// Mutable access to the dynamics, to set state fields directly (the step counter and the
+    /// delta reward's previous reward are left as they are).
     pub fn ids_mut(&mut self) -> &mut Ids {
         &mut self.ids
     }

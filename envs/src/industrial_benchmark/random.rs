@@ -12,21 +12,34 @@ use rand_distr::{Distribution, Exp1, StandardNormal};
 /// The roles of §8, in the data's names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
+    /// Length of a new setpoint sequence (§3.1).
     SeqLen,
+    /// Uniform draw giving a new sequence's rate 2u − 1.
     SeqRateU,
+    /// Uniform draw making a new sequence flat when < 0.1.
     SeqZeroU,
+    /// Uniform draw reversing the setpoint's direction at a bound when > 0.5.
     BounceU,
+    /// Exponential base noise of the gain's fatigue (§3.3).
     Eg,
+    /// Exponential base noise of the velocity's fatigue.
     Ev,
+    /// Uniform size of a gain-fatigue spike.
     Ug,
+    /// Uniform size of a velocity-fatigue spike.
     Uv,
+    /// Bernoulli(β) deciding whether the gain's fatigue spikes.
     Bg,
+    /// Bernoulli(α) deciding whether the velocity's fatigue spikes.
     Bv,
+    /// N(2.4, 0.4²) amplification draw, taken only when a latent sticks at 5.
     AlphaN,
+    /// N(0, 1) consumption noise, the last draw of a step (§3.7).
     Cz,
 }
 
 impl Role {
+    /// The role's name in the reference data, e.g. `seq_rate_u`.
     pub fn name(self) -> &'static str {
         match self {
             Role::SeqLen => "seq_len",
@@ -43,6 +56,7 @@ impl Role {
             Role::Cz => "c_z",
         }
     }
+    /// The role with the reference-data name `s`; `None` for an unknown name.
     pub fn from_name(s: &str) -> Option<Role> {
         [
             Role::SeqLen,
@@ -84,6 +98,7 @@ pub trait IbRandom: Send {
 pub struct SeededIbRandom(Xoshiro256PlusPlus);
 
 impl SeededIbRandom {
+    /// A source seeded with `seed`.
     pub fn new(seed: u64) -> Self {
         SeededIbRandom(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
@@ -120,6 +135,7 @@ pub struct ReplayIbRandom {
 }
 
 impl ReplayIbRandom {
+    /// A replay of `draws`, consumed in order.
     pub fn new(draws: impl IntoIterator<Item = (Role, f64)>) -> Self {
         ReplayIbRandom {
             draws: draws.into_iter().collect(),
@@ -129,6 +145,7 @@ impl ReplayIbRandom {
     pub fn extend(&mut self, draws: impl IntoIterator<Item = (Role, f64)>) {
         self.draws.extend(draws);
     }
+    /// Logged draws not consumed yet (0 after a step that used exactly its own).
     pub fn remaining(&self) -> usize {
         self.draws.len()
     }
