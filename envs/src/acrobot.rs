@@ -8,7 +8,7 @@
 //!
 //! Numerical notes: formulas are evaluated in the spec's order (§3–§5); squares are `x*x`
 //! rather than the C library's `pow(x, 2)` (differences ≤ 1e-14 per step, spec §9); sin/cos
-//! are the pure-Rust libm's.
+//! are [`crate::math`]'s (the platform libm's).
 
 use std::f64::consts::PI;
 

@@ -24,16 +24,23 @@ use crate::core::{
     Action, Env, EnvError, EpisodeClock, Space, Step, check_continuous, check_state,
 };
 
+/// An LQR instance, matrices as rows (`a[i][j]` is A_ij); presets [`LqrConfig::dean`] and
+/// [`LqrConfig::random`].
 #[derive(Clone, Debug)]
 pub struct LqrConfig {
+    /// Dynamics A, n×n.
     pub a: Vec<Vec<f64>>,
+    /// Input matrix B, n×m (m ≥ 1).
     pub b: Vec<Vec<f64>>,
+    /// State cost Q, n×n.
     pub q: Vec<Vec<f64>>,
+    /// Input cost R, m×m, positive definite.
     pub r: Vec<Vec<f64>>,
     /// Std of each noise component.
     pub noise_std: f64,
     /// Std of each initial-state component.
     pub init_std: f64,
+    /// Episode length in steps, reported as truncation (300 in both presets).
     pub horizon: usize,
 }
 
@@ -125,6 +132,9 @@ pub struct LqrSolution {
     pub average_cost: f64,
 }
 
+/// The LQR as an [`Env`]: state and observation x (n reals, unbounded), action u (m reals,
+/// unbounded, not clipped), reward −(xᵀQx + uᵀRu) of the state before the step, no
+/// termination; reset draws x₀ ~ N(0, init_std² I).
 pub struct Lqr {
     cfg: LqrConfig,
     a: Mat<f64>,
@@ -137,6 +147,9 @@ pub struct Lqr {
 }
 
 impl Lqr {
+    /// Builds the env; it must be reset before the first step. Errors if the shapes are
+    /// inconsistent (A not square, B not n×m, Q not n×n, R not m×m), a standard deviation is
+    /// negative, or R is not positive definite.
     pub fn new(cfg: LqrConfig) -> Result<Self, EnvError> {
         let n = cfg.a.len();
         let bad = |m: String| {
@@ -183,9 +196,11 @@ impl Lqr {
             clock: EpisodeClock::new(limit),
         })
     }
+    /// State dimension n.
     pub fn n(&self) -> usize {
         self.a.nrows()
     }
+    /// Input dimension m.
     pub fn m(&self) -> usize {
         self.b.ncols()
     }

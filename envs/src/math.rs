@@ -11,10 +11,12 @@
 //! glibc's transcendental functions are ~50x slower (see autograd/src/float.rs), i.e. ~0.7 µs
 //! instead of ~15 ns per call inside a training loop, small next to a network update.
 
+/// sin x (x in radians), std's, which is the platform libm's `sin`.
 #[inline]
 pub fn sin(x: f64) -> f64 {
     x.sin()
 }
+/// cos x (x in radians), std's, which is the platform libm's `cos`.
 #[inline]
 pub fn cos(x: f64) -> f64 {
     x.cos()

@@ -18,11 +18,19 @@ use super::model::{Model, Solver};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum RowKind {
     /// A joint limit on `dof`, its upper side if `upper`.
-    Limit { dof: usize, upper: bool },
+    Limit {
+        /// The limited dof (an index into [`Model::dofs`](super::Model::dofs)).
+        dof: usize,
+        /// True for the upper side of the range (J = −e_k), false for the lower (J = +e_k).
+        upper: bool,
+    },
     /// Edge `edge` (0..4) of the pyramid of the contact of `capsule`'s end `end` (0 = a, 1 = b).
     Contact {
+        /// Index of the capsule in [`Model::capsules`](super::Model::capsules).
         capsule: usize,
+        /// Which end sphere touches: 0 = `a`, 1 = `b`.
         end: usize,
+        /// Pyramid edge 0..4: J_n + μ J_t, J_n − μ J_t, then the two out-of-plane edges (J_n).
         edge: usize,
     },
 }
@@ -30,18 +38,26 @@ pub enum RowKind {
 /// One constraint row with MuJoCo's parameters (efc_* in its data).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
+    /// What the row constrains.
     pub kind: RowKind,
     /// 1 × nv Jacobian.
     pub jac: Vec<f64>,
+    /// Signed distance: q_k − lo or hi − q_k for a limit, E_z − r above the floor for a contact.
     pub pos: f64,
+    /// Distance below which the row is active: 0 for limits, the pair margin for contacts.
     pub margin: f64,
     /// Impedance d.
     pub imp: f64,
+    /// Reference stiffness K = 1/(d_w² τ_c² ζ²) (§5.3).
     pub k: f64,
+    /// Reference damping B = 2/(d_w τ_c) (§5.3).
     pub b: f64,
     /// J v.
     pub vel: f64,
+    /// Reference acceleration aref = −B·(J v) − K·d·(pos − margin).
     pub aref: f64,
+    /// Regulariser R of the row (§5.3): (1 − d)/d·w_k for limits, the pyramidal 2μ²R₀ for
+    /// contacts.
     pub r: f64,
     /// Friction coefficient (contacts; 0 for limits).
     pub mu: f64,
@@ -283,12 +299,17 @@ impl Model {
 /// The result of one constrained evaluation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Solved {
+    /// Constrained generalised acceleration a = a₀ + M⁻¹Jᵀf (nv values).
     pub qacc: Vec<f64>,
     /// M(q), row-major (the Euler step reuses it for its implicit damping).
     pub mass_matrix: Vec<f64>,
+    /// Smooth generalised force f_smooth = τ_passive + τ_act − c (nv values).
     pub qfrc_smooth: Vec<f64>,
+    /// Generalised constraint force Jᵀf (nv values; zeros without rows).
     pub qfrc_constraint: Vec<f64>,
+    /// The active constraint rows, limits first, then four per contact.
     pub rows: Vec<Row>,
+    /// Row forces f ≥ 0, one per row.
     pub forces: Vec<f64>,
 }
 
