@@ -244,12 +244,17 @@ const SIDES: [PartNames; 2] = [
 /// beyond s1 and at p(s0) before s0 (minimum-jerk profile, §11.4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Quintic {
+    /// Start of the profile (in the half-cycle phase s).
     pub s0: f64,
+    /// End of the profile; `s1 == s0` for a constant.
     pub s1: f64,
+    /// c_0..c_5 of p(s) = Σ c_i (s − s0)^i.
     pub coeffs: [f64; 6],
 }
 
 impl Quintic {
+    /// The quintic from `start` = (p0, p0', p0'') at `s0` to `end` at rest at `s1`; an interval
+    /// shorter than 1e-12 gives the constant `end`.
     pub fn new(s0: f64, start: [f64; 3], s1: f64, end: f64) -> Self {
         let [p0, v0, a0] = start;
         let t = s1 - s0;
@@ -311,9 +316,12 @@ fn swing_knee_target(s: f64) -> f64 {
     }
 }
 
+/// A leg of the biped; the right leg is the stance leg after reset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Side {
+    /// The right leg (the first chain of the model).
     Right,
+    /// The left leg (the second chain).
     Left,
 }
 
@@ -407,15 +415,19 @@ impl Gait {
     }
 }
 
+/// Settings of [`MorimotoBiped`]; [`MorimotoConfig::new`] gives the defaults.
 #[derive(Clone, Debug)]
 pub struct MorimotoConfig {
+    /// Three-link or five-link robot.
     pub links: Links,
     /// Add hip height and rate, trunk pitch and rate and ω̂ to (d, ḋ).
     pub extended_observation: bool,
+    /// Time limit in decisions (default 200).
     pub max_episode_steps: Option<usize>,
 }
 
 impl MorimotoConfig {
+    /// The `links` robot with the paper-style observation (d, ḋ) and 200 decisions.
     pub fn new(links: Links) -> Self {
         MorimotoConfig {
             links,
@@ -446,6 +458,8 @@ const MAX_STEP_TIME: f64 = 2.0;
 const MAX_SIM_STEPS: usize = 20_000;
 
 impl MorimotoBiped {
+    /// Builds the biped (`MorimotoThreeLink` or `MorimotoFiveLink`); it must be reset before the
+    /// first step.
     pub fn new(cfg: MorimotoConfig) -> Self {
         let model = biped_model(cfg.links);
         let inv = model.inverse_weights();
@@ -497,12 +511,16 @@ impl MorimotoBiped {
         }
     }
 
+    /// The robot model on the planar core ([`biped_model`]).
     pub fn model(&self) -> &Model {
         &self.model
     }
+    /// Generalised positions q: hip x, hip z, trunk pitch, then per leg (right, left) the hip
+    /// angle and, for the five-link robot, the knee angle (rad).
     pub fn qpos(&self) -> &[f64] {
         &self.q
     }
+    /// Generalised velocities q̇, in the order of `qpos`.
     pub fn qvel(&self) -> &[f64] {
         &self.v
     }

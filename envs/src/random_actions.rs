@@ -8,6 +8,8 @@ use rand::{RngExt, SeedableRng};
 
 use crate::core::{Action, Env, EnvError, Space, Step};
 
+/// An env whose actions are replaced, with probability `p` each step, by a uniform random one
+/// from its action space (module docs); named `<inner> (random action p=<p>)`.
 pub struct RandomActions {
     env: Box<dyn Env>,
     p: f64,
@@ -17,6 +19,7 @@ pub struct RandomActions {
 }
 
 impl RandomActions {
+    /// Wraps `env` with replacement probability `p`. Errors if `p` is not in [0, 1].
     pub fn new(env: Box<dyn Env>, p: f64) -> Result<Self, EnvError> {
         let name = format!("{} (random action p={p})", env.name());
         if !(0.0..=1.0).contains(&p) {

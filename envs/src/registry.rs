@@ -21,16 +21,22 @@ use crate::walkers::{Walker, WalkerKind};
 /// One documented option of an env.
 #[derive(Clone, Debug)]
 pub struct EnvOption {
+    /// The option's key in `name:key=value`.
     pub key: &'static str,
+    /// The value used when the option is absent, as written in a spec.
     pub default: &'static str,
+    /// One-line description for `delayrl envs` and error messages.
     pub doc: &'static str,
 }
 
 /// A registered environment.
 #[derive(Clone, Debug)]
 pub struct EnvInfo {
+    /// The registry name used in specs, e.g. `acrobot`.
     pub name: &'static str,
+    /// One-line description of the environment.
     pub summary: &'static str,
+    /// The env's own options (the delay options of [`delay_options`] come on top).
     pub options: Vec<EnvOption>,
 }
 
@@ -226,8 +232,13 @@ pub fn catalogue() -> Vec<EnvInfo> {
 /// A parsed `name:key=value,…`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EnvSpec {
+    /// The registry name, e.g. `pendulum`.
     pub name: String,
+    /// The env's own options in the order written, not yet validated (a repeated key: the last
+    /// one wins when the env is built).
     pub options: Vec<(String, String)>,
+    /// The constant / i.i.d. delay layer's configuration from `delay`, `action_delay`, `start` and
+    /// `stochastic` (all zero by default: a pass-through).
     pub delay: DelayConfig,
     /// `stochastic=monotone`: rlrd-style random delays instead of `delay`.
     pub random_delay: Option<RandomDelayConfig>,
@@ -243,6 +254,9 @@ fn config_error(spec: &str, msg: String) -> EnvError {
 }
 
 impl EnvSpec {
+    /// Parses `name:key=value,…`. Errors on an unknown name or option, an option without `=`, a
+    /// malformed delay option, or `stochastic=monotone` combined with `delay`/`action_delay`; the
+    /// env's own option values are checked only when it is built.
     pub fn parse(spec: &str) -> Result<Self, EnvError> {
         let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
         let info = catalogue()
@@ -547,17 +561,21 @@ impl EnvSpec {
 
 /// A delayed env as the agent sees it, whichever delay layer is underneath.
 pub enum AgentEnv {
+    /// Constant (or i.i.d.-staleness) delays.
     Constant(DelayedEnv),
+    /// rlrd-style random delays with monotone arrival (`stochastic=monotone`).
     Random(RandomDelayEnv),
 }
 
 impl AgentEnv {
+    /// The delayed env's name, delays included.
     pub fn name(&self) -> &str {
         match self {
             AgentEnv::Constant(e) => e.name(),
             AgentEnv::Random(e) => e.name(),
         }
     }
+    /// Starts an episode and returns the agent's first view.
     pub fn reset(&mut self, seed: Option<u64>) -> AgentView {
         match self {
             AgentEnv::Constant(e) => e.reset(seed),

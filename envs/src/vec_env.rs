@@ -10,6 +10,8 @@ use crate::core::{Action, Env, EnvError, Step};
 /// Below this many copies, stepping sequentially is cheaper than rayon's dispatch.
 const PARALLEL_MIN_COPIES: usize = 8;
 
+/// N environments stepped together with same-step autoreset (module docs); stepped in
+/// parallel from 8 copies on unless [`VecEnv::sequential`].
 pub struct VecEnv {
     envs: Vec<Box<dyn Env>>,
     parallel: bool,
@@ -21,6 +23,7 @@ type CopyResult = Result<(Step, Option<Vec<f32>>), EnvError>;
 /// The result of stepping every copy.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VecStep {
+    /// Each copy's step, in copy order; an ended episode's `Step` keeps its final observation.
     pub steps: Vec<Step>,
     /// For copies whose episode ended on this step: the first observation of the next one.
     pub reset_obs: Vec<Option<Vec<f32>>>,
@@ -39,12 +42,15 @@ impl VecEnv {
         self.parallel = false;
         self
     }
+    /// Number of copies.
     pub fn len(&self) -> usize {
         self.envs.len()
     }
+    /// True when there are no copies.
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
+    /// Copy `i` (panics if `i` is out of range).
     pub fn env(&self, i: usize) -> &dyn Env {
         self.envs[i].as_ref()
     }

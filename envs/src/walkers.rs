@@ -24,14 +24,19 @@ use crate::core::{
 };
 use crate::planar::{InverseWeights, Model, robots};
 
+/// Which of the three MuJoCo locomotion tasks (module docs; models in walkers.md §8).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WalkerKind {
+    /// Hopper-v4: one leg, 3 actuators, terminates when unhealthy.
     Hopper,
+    /// Walker2d-v4: two legs, 6 actuators, terminates when unhealthy.
     Walker2d,
+    /// HalfCheetah-v4: two legs on a horizontal torso, 6 actuators, never terminates.
     HalfCheetah,
 }
 
 impl WalkerKind {
+    /// The Gymnasium id, e.g. `Hopper-v4`; also the env's [`Env::name`].
     pub fn gym_name(self) -> &'static str {
         match self {
             WalkerKind::Hopper => "Hopper-v4",
@@ -51,13 +56,21 @@ impl WalkerKind {
 /// What one step reports besides the Gymnasium tuple (Gymnasium's `info`).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct WalkerInfo {
+    /// rootx after the step (m); after a reset, its reset value.
     pub x_position: f64,
+    /// (rootx after − rootx before) / dt (m/s): the torso frame's forward velocity.
     pub x_velocity: f64,
+    /// The forward term of the reward, equal to `x_velocity` (weight 1).
     pub reward_forward: f64,
+    /// The control cost term, −w·‖a‖² with w = 1e-3 (Hopper, Walker2d) or 0.1 (HalfCheetah),
+    /// of the action as given (before clamping).
     pub reward_ctrl: f64,
+    /// The healthy bonus: 1 for Hopper and Walker2d (paid on the terminating step too), 0 for
+    /// HalfCheetah.
     pub reward_healthy: f64,
 }
 
+/// A MuJoCo locomotion task on the planar simulator, as an [`Env`] (module docs).
 pub struct Walker {
     kind: WalkerKind,
     model: Model,
@@ -70,6 +83,8 @@ pub struct Walker {
 }
 
 impl Walker {
+    /// Builds the task with its native model and time limit `max_episode_steps` (Gymnasium:
+    /// 1,000); it must be reset before the first step.
     pub fn new(kind: WalkerKind, max_episode_steps: Option<usize>) -> Self {
         let model = kind.model();
         let inv = model.inverse_weights();
@@ -84,12 +99,15 @@ impl Walker {
             last_info: WalkerInfo::default(),
         }
     }
+    /// The robot model (bodies, dofs, actuators, simulation options).
     pub fn model(&self) -> &Model {
         &self.model
     }
+    /// Generalised positions q: rootx, rootz, rooty (pitch), then the hinges (rad).
     pub fn qpos(&self) -> &[f64] {
         &self.q
     }
+    /// Generalised velocities q̇, in the order of `qpos`.
     pub fn qvel(&self) -> &[f64] {
         &self.v
     }
