@@ -8,7 +8,7 @@
 //!   action matching the state stays with probability p (reward 1), else the state switches
 //!   (reward 0); the other action switches with probability p, else stays (reward 0).
 //!
-//! Observations are the state's numbers as floats ([k, last action], or [state]): tabular
+//! Observations are the state's numbers as floats (`[k, last action]`, or `[state]`): tabular
 //! learners key their tables on them exactly.
 
 use rand::rngs::Xoshiro256PlusPlus;

@@ -22,7 +22,7 @@ use crate::registry::EnvSpec;
 /// state (absolute, per component).
 pub const SINGLE_STEP_TOL: f64 = 1e-12;
 /// Largest state deviation allowed at any step of an episode replayed closed-loop (absolute, per
-/// component); also the IB and walker trajectory tolerance.
+/// component); also the tolerance of every IB state field along an IB replay.
 pub const EPISODE_TOL: f64 = 1e-9;
 
 /// What a replay found.

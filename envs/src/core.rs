@@ -128,7 +128,8 @@ pub struct Step {
 }
 
 /// Why an environment refused a call; every variant names the environment (its
-/// [`Env::name`]) so a message from deep inside a wrapper stack still says which env spoke.
+/// [`Env::name`], or the spec for a registry error), so a message from deep inside a wrapper
+/// stack still says which env spoke.
 #[derive(Clone, Debug, PartialEq)]
 pub enum EnvError {
     /// The action had the wrong kind or length, a non-finite component, or an out-of-range
@@ -145,7 +146,9 @@ pub enum EnvError {
         /// Name of the refusing environment.
         env: String,
     },
-    /// `set_state` got a vector of the wrong length or with a non-finite component.
+    /// A state was refused or lost: `set_state` got a vector of the wrong length or with a
+    /// non-finite or out-of-domain component, or a simulation diverged during `step` (the
+    /// walkers).
     InvalidState {
         /// Name of the refusing environment.
         env: String,
@@ -155,7 +158,7 @@ pub enum EnvError {
     /// A constructor or the registry refused a configuration (bad option value, unknown
     /// option, inconsistent shapes).
     InvalidConfig {
-        /// Name of the environment being built.
+        /// Name of the environment being built (the whole spec, for a registry error).
         env: String,
         /// What was wrong with the configuration.
         message: String,

@@ -25,7 +25,7 @@ pub struct EnvOption {
     pub key: &'static str,
     /// The value used when the option is absent, as written in a spec.
     pub default: &'static str,
-    /// One-line description for `delayrl envs` and error messages.
+    /// One-line description, printed by the CLI's list of environments.
     pub doc: &'static str,
 }
 

@@ -218,7 +218,8 @@ impl RandomDelayEnv {
     }
 
     /// Starts an episode and returns the first view: the buffers are filled as if the episode had
-    /// started K + 1 steps earlier with start actions (the no-op, else random) and copies of s₀.
+    /// started K + 1 steps earlier with start actions (the env's no-op, else a random discrete
+    /// action) and copies of s₀.
     pub fn reset(&mut self, seed: Option<u64>) -> AgentView {
         if let Some(s) = seed {
             self.rng = Xoshiro256PlusPlus::seed_from_u64(s ^ 0x94D0_49BB_1331_11EB);

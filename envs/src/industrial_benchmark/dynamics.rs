@@ -24,7 +24,7 @@ pub struct IbState {
     pub g: f64,
     /// Shift h ∈ [0, 100], the third steering variable (initially 50).
     pub h: f64,
-    /// operational-cost history, o[0] the oldest
+    /// operational-cost history, `o[0]` the oldest
     pub o: [f64; 10],
     /// Fatigue latent "hidden velocity" ∈ [0, 5] (§3.3).
     pub hv: f64,
