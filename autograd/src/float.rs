@@ -34,11 +34,18 @@ pub trait Float:
     + crate::kernels::Lanes
     + 'static
 {
+    /// Zero, the additive identity.
     const ZERO: Self;
+    /// One, the multiplicative identity.
     const ONE: Self;
+    /// Two (the factor in the gradient of x²).
     const TWO: Self;
+    /// One half (the factor in the gradient of √x, and GELU's ½·x).
     const HALF: Self;
+    /// Positive infinity.
     const INFINITY: Self;
+    /// Negative infinity: the start of a running maximum, and the value of a masked logit
+    /// (the attention kernels skip keys whose mask entry is exactly this).
     const NEG_INFINITY: Self;
     /// Machine epsilon.
     const EPSILON: Self;
@@ -47,22 +54,39 @@ pub trait Float:
     /// "f32" or "f64", for file headers and messages.
     const NAME: &'static str;
 
+    /// Converts from f64 with an `as` cast (round to nearest; out-of-range values become ±∞).
     fn from_f64(v: f64) -> Self;
+    /// Widens to f64 (exact for both types).
     fn to_f64(self) -> f64;
+    /// A count as this type, through f64 (exact up to 2⁵³; f32 rounds past 2²⁴).
     fn from_usize(v: usize) -> Self {
         Self::from_f64(v as f64)
     }
+    /// e^x, from the pure-Rust `libm` crate (within 1 ulp), not the system's C library.
     fn exp(self) -> Self;
+    /// Natural logarithm, from `libm` (−∞ at 0, NaN below 0).
     fn ln(self) -> Self;
+    /// ln(1 + x), from `libm`; accurate where x is tiny and `(1 + x).ln()` would round to 0.
     fn ln_1p(self) -> Self;
+    /// Square root (std's single instruction; NaN below 0).
     fn sqrt(self) -> Self;
+    /// Absolute value.
     fn abs(self) -> Self;
+    /// Hyperbolic tangent, from `libm` (exact; the vectorising approximation is `tanh_kernel`).
     fn tanh(self) -> Self;
+    /// The error function erf(x) = 2/√π ∫₀ˣ e^(−t²) dt, from `libm` (for the exact GELU).
     fn erf(self) -> Self;
+    /// `self` raised to the power `p`, from `libm`.
     fn powf(self, p: Self) -> Self;
+    /// The larger of `self` and `other`, `self` on a tie. Not IEEE `max`: if either is NaN the
+    /// result is `other`, so `x.maxf(lo)` maps a NaN `x` to `lo`.
     fn maxf(self, other: Self) -> Self;
+    /// The smaller of `self` and `other`, `self` on a tie; if either is NaN the result is `other`
+    /// (as for [`maxf`](Float::maxf)).
     fn minf(self, other: Self) -> Self;
+    /// Whether the value is neither infinite nor NaN.
     fn is_finite(self) -> bool;
+    /// Whether the value is NaN.
     fn is_nan(self) -> bool;
     /// e^x for the softmax family's hot loop: for f32 a branch-free polynomial that
     /// vectorises (relative error ≤ 3e-7, i.e. ~2 ulp; exactly 0 at and below −87.3, so a −inf logit gets 0), for f64

@@ -34,6 +34,8 @@ impl<T: Float> Grads<T> {
     pub fn of(&self, p: &Param<T>) -> Option<&Tensor<T>> {
         self.of_id(p.id())
     }
+    /// Gradient of the parameter with id `id`, for callers that hold only the id (as
+    /// [`Grads::iter`] yields it); `None` if that parameter did not reach the loss.
     pub fn of_id(&self, id: ParamId) -> Option<&Tensor<T>> {
         self.param_index.get(&id).map(|&i| &self.params[i].1)
     }
@@ -45,6 +47,7 @@ impl<T: Float> Grads<T> {
     pub fn len(&self) -> usize {
         self.params.len()
     }
+    /// Whether no parameter received a gradient.
     pub fn is_empty(&self) -> bool {
         self.params.is_empty()
     }

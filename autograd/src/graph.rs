@@ -223,12 +223,15 @@ pub struct View<'g, T: Float> {
 }
 
 impl<'g, T: Float> View<'g, T> {
+    /// Shape of the viewed value.
     pub fn shape(&self) -> Shape {
         self.shape
     }
+    /// Dimensions of the viewed value, outermost first (empty for a scalar).
     pub fn dims(&self) -> &[usize] {
         self.shape.dims()
     }
+    /// The elements in row-major order, borrowed for as long as the graph (`'g`).
     pub fn data(&self) -> &'g [T] {
         self.data
     }
@@ -289,6 +292,8 @@ impl<'a, T: Float> Graph<'a, T> {
         g.recording = false;
         g
     }
+    /// Whether ops are recorded for `backward`: true for [`Graph::new`] and
+    /// [`Graph::with_capacity`], false for [`Graph::inference`].
     pub fn is_recording(&self) -> bool {
         self.recording
     }
@@ -296,6 +301,7 @@ impl<'a, T: Float> Graph<'a, T> {
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
+    /// Whether no node has been added yet.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }
@@ -369,10 +375,13 @@ impl<'a, T: Float> Graph<'a, T> {
             ),
         }
     }
+    /// Shape of node `v`; panics if `v` does not belong to this graph.
     #[track_caller]
     pub fn shape(&self, v: Var) -> Shape {
         value_shape(self.node(v))
     }
+    /// Row-major data of node `v` (a zero-copy node such as a reshape or `detach` reads its
+    /// source's buffer); panics if `v` does not belong to this graph.
     #[track_caller]
     pub fn data(&self, v: Var) -> &[T] {
         self.node(v);

@@ -8,6 +8,7 @@
 //! Errors: shape mismatches and bad indices panic with the op's name and both shapes (see
 //! the module docs of `graph`); `Result` only appears at I/O boundaries. The design follows
 //! `architecture.md` of the project docs.
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 mod backward;

@@ -26,16 +26,19 @@ impl ParamId {
 pub struct Param<T: Float = f32> {
     #[serde(skip, default = "ParamId::fresh")]
     id: ParamId,
+    /// The current values; optimisers update them in place between steps.
     pub value: Tensor<T>,
 }
 
 impl<T: Float> Param<T> {
+    /// Wraps `value` as a new parameter with a fresh [`ParamId`].
     pub fn new(value: Tensor<T>) -> Self {
         Param {
             id: ParamId::fresh(),
             value,
         }
     }
+    /// This parameter's process-unique id (a clone has a different one).
     pub fn id(&self) -> ParamId {
         self.id
     }

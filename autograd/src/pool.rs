@@ -43,6 +43,7 @@ impl<T> Default for Pool<T> {
 }
 
 impl<T> Pool<T> {
+    /// An empty pool; `const` so that it can initialise a `thread_local!`.
     pub const fn new() -> Self {
         Pool {
             bins: Vec::new(),

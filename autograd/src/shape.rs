@@ -35,9 +35,11 @@ impl Shape {
     pub fn scalar() -> Self {
         Shape::new(&[])
     }
+    /// The dimensions, outermost first (empty for a scalar).
     pub fn dims(&self) -> &[usize] {
         &self.dims[..self.rank as usize]
     }
+    /// Number of dimensions, 0..=4.
     pub fn rank(&self) -> usize {
         self.rank as usize
     }

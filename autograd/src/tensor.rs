@@ -79,18 +79,23 @@ impl<T: Float> Tensor<T> {
         }
         t
     }
+    /// The shape (a `Copy` value).
     pub fn shape(&self) -> Shape {
         self.shape
     }
+    /// The dimensions, outermost first (empty for a scalar).
     pub fn dims(&self) -> &[usize] {
         self.shape.dims()
     }
+    /// Number of elements, the product of the dims (1 for a scalar).
     pub fn numel(&self) -> usize {
         self.data.len()
     }
+    /// The elements in row-major order.
     pub fn data(&self) -> &[T] {
         &self.data
     }
+    /// The elements in row-major order, writable (the shape stays fixed).
     pub fn data_mut(&mut self) -> &mut [T] {
         &mut self.data
     }

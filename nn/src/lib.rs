@@ -9,6 +9,7 @@
 //!   encodings, [`GruCell`]; [`EnsembleLinear`] / [`EnsembleMlp`] for N members in one call.
 //! - Policy heads in [`heads`]: categorical, diagonal Gaussian, tanh-squashed Gaussian.
 //! - Initialisers ([`Init`]), optimisers ([`optim`]), save/load ([`serialize`]: checked JSON; [`tensor_file`]: `.safetensors`).
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod attention;

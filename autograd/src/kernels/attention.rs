@@ -31,7 +31,9 @@ use pulp::Simd;
 /// Sizes of one attention call.
 #[derive(Clone, Copy, Debug)]
 pub struct AttentionDims {
+    /// Sequences in the batch, B.
     pub batch: usize,
+    /// Attention heads, H.
     pub heads: usize,
     /// Queries per sequence.
     pub tq: usize,

@@ -186,7 +186,9 @@ pub fn binary_forward<T: Float>(
 /// Which operand a gradient is for.
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub enum Side {
+    /// The left operand, `a`.
     Lhs,
+    /// The right operand, `b`.
     Rhs,
 }
 

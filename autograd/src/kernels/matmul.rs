@@ -23,14 +23,20 @@ pub fn set_matmul_parallel_threshold(flops: u64) {
 /// `ta`) and B `[k, n]` (`[n, k]` when `tb`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct GemmShape {
+    /// Rows of C (and of op(A)).
     pub m: usize,
+    /// Inner dimension: columns of op(A), rows of op(B).
     pub k: usize,
+    /// Columns of C (and of op(B)).
     pub n: usize,
+    /// A was stored `[k, m]` and used transposed.
     pub ta: bool,
+    /// B was stored `[n, k]` and used transposed.
     pub tb: bool,
 }
 
 impl GemmShape {
+    /// Floating-point operations of the product, 2·m·k·n (a multiply and an add per term).
     pub fn flops(&self) -> u64 {
         2 * (self.m * self.k * self.n) as u64
     }
@@ -55,9 +61,13 @@ pub fn record_gemms<R>(f: impl FnOnce() -> R) -> (R, Vec<GemmShape>) {
 /// One operand as stored: a row-major `rows × cols` slice, used as is or transposed.
 #[derive(Clone, Copy)]
 pub struct MatOperand<'s, T> {
+    /// The stored matrix, row-major, `rows · cols` elements.
     pub data: &'s [T],
+    /// Rows as stored, before any transposition.
     pub rows: usize,
+    /// Columns as stored, before any transposition.
     pub cols: usize,
+    /// Use the transpose of the stored matrix (a free view, no copy).
     pub transposed: bool,
 }
 
@@ -135,16 +145,27 @@ pub fn gemm<T: Float>(
 /// batch of 1, is shared across the other side's batch.
 #[derive(Clone, Copy, Debug)]
 pub struct MatmulPlan {
+    /// Number of matrix products: the larger batch size of the two operands (1 if both are rank 2).
     pub batch: usize,
+    /// Whether `a` holds one matrix per batch item; false if a single matrix is shared by all
+    /// (see [`offsets`](MatmulPlan::offsets)).
     pub a_batched: bool,
+    /// Whether `b` holds one matrix per batch item; false if a single matrix is shared by all.
     pub b_batched: bool,
+    /// Rows of each output matrix (of op(a)).
     pub m: usize,
+    /// Inner dimension, shared by op(a) and op(b).
     pub k: usize,
+    /// Columns of each output matrix (of op(b)).
     pub n: usize,
+    /// `[m, n]`, or `[batch, m, n]` if either operand is rank 3.
     pub out_shape: Shape,
 }
 
 impl MatmulPlan {
+    /// Checks the shapes of `op(a)·op(b)` (`ta` / `tb`: transpose that side) and plans it. Panics,
+    /// naming `op` and both shapes, unless both operands are rank 2 or 3, their inner dims agree
+    /// and their batch sizes are equal or one of them is 1.
     #[track_caller]
     pub fn new(op: &str, a: Shape, b: Shape, ta: bool, tb: bool) -> Self {
         let bad = |why: &str| -> ! { panic!("{op}: lhs {a} vs rhs {b}: {why}") };

@@ -74,8 +74,11 @@ pub trait Lanes: Sized + Copy {
     type V<S: Simd>: Copy;
     /// Elements per vector.
     fn vcount<S: Simd>() -> usize;
+    /// A vector with `v` in every lane.
     fn vsplat<S: Simd>(simd: S, v: Self) -> Self::V<S>;
+    /// Lane-wise a + b.
     fn vadd<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
+    /// Lane-wise a · b (a plain multiply, rounded before any later add).
     fn vmul<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
     /// The vector of the first `count` elements of `x` (unaligned).
     fn vload<S: Simd>(x: &[Self]) -> Self::V<S>;

@@ -182,6 +182,7 @@ impl<'a, T: Float> Graph<'a, T> {
     pub fn log(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Log, x)
     }
+    /// √x; the gradient 1/(2√x) is infinite at 0.
     #[track_caller]
     pub fn sqrt(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Sqrt, x)
@@ -191,14 +192,17 @@ impl<'a, T: Float> Graph<'a, T> {
     pub fn abs(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Abs, x)
     }
+    /// x².
     #[track_caller]
     pub fn square(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Square, x)
     }
+    /// tanh x, from `libm`; gradient 1 − tanh² x.
     #[track_caller]
     pub fn tanh(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Tanh, x)
     }
+    /// The logistic function 1/(1 + e^−x), in a form that overflows for neither sign of x.
     #[track_caller]
     pub fn sigmoid(&mut self, x: Var) -> Var {
         self.unary(UnaryOp::Sigmoid, x)
