@@ -17,9 +17,11 @@ pub struct AttentionMask<'m> {
 }
 
 impl<'m> AttentionMask<'m> {
+    /// No masking: every query sees every key.
     pub fn none() -> Self {
         AttentionMask::default()
     }
+    /// Causal masking only: query i sees keys 0..=i (needs Tq == Tk); no padding.
     pub fn causal() -> Self {
         AttentionMask {
             causal: true,
@@ -78,15 +80,23 @@ impl<'m> AttentionMask<'m> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct MultiHeadAttention<T: Float = f32> {
+    /// Query projection `d_model → d_model`, all heads side by side (head h owns columns
+    /// h·dh..(h+1)·dh, dh = d_model / heads).
     pub q: Linear<T>,
+    /// Key projection `d_model → d_model`, heads laid out as in `q`.
     pub k: Linear<T>,
+    /// Value projection `d_model → d_model`, heads laid out as in `q`.
     pub v: Linear<T>,
+    /// Output projection `d_model → d_model` of the heads' concatenated contexts.
     pub o: Linear<T>,
+    /// Number of heads H; each head has width dh = d_model / H.
     pub heads: usize,
 }
 crate::impl_module!(MultiHeadAttention<T> { q, k, v, o });
 
 impl<T: Float> MultiHeadAttention<T> {
+    /// Four biased `d_model × d_model` projections drawn with `init`; panics unless `heads` is
+    /// positive and divides `d_model`.
     #[track_caller]
     pub fn new(d_model: usize, heads: usize, init: Init, rng: &mut impl Rng) -> Self {
         assert!(

@@ -10,6 +10,7 @@ use crate::init::Init;
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Embedding<T: Float = f32> {
+    /// The table `[n, d]`: row i is the embedding of id i.
     pub table: Param<T>,
 }
 crate::impl_module!(Embedding<T> { table });
@@ -44,10 +45,12 @@ impl<T: Float> Embedding<T> {
 /// as a constant (architecture.md §6).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dropout {
+    /// Probability of zeroing each element in training, in [0, 1).
     pub p: f64,
 }
 
 impl Dropout {
+    /// Dropout with probability `p`; panics unless 0 ≤ p < 1.
     #[track_caller]
     pub fn new(p: f64) -> Self {
         assert!(
@@ -99,11 +102,13 @@ pub fn sinusoidal_positions<T: Float>(t: usize, d: usize) -> Tensor<T> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct LearnedPositions<T: Float = f32> {
+    /// The table `[max_len, d]`: row t is added to the token at position t.
     pub table: Param<T>,
 }
 crate::impl_module!(LearnedPositions<T> { table });
 
 impl<T: Float> LearnedPositions<T> {
+    /// A table for sequences of up to `max_len` tokens of width `d`, entries N(0, 0.02) (std 0.02).
     pub fn new(max_len: usize, d: usize, rng: &mut impl Rng) -> Self {
         LearnedPositions {
             table: Param::new(Init::Normal { std: 0.02 }.weight(&[max_len, d], rng)),

@@ -13,7 +13,9 @@ use crate::mlp::{Mlp, MlpConfig};
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EnsembleLinear<T: Float = f32> {
+    /// Stacked weights `[N, d_in, d_out]`: slice i is member i's `[d_in, d_out]` weight.
     pub weight: Param<T>,
+    /// Stacked biases `[N, 1, d_out]`.
     pub bias: Param<T>,
 }
 crate::impl_module!(EnsembleLinear<T> { weight, bias });
@@ -26,6 +28,7 @@ impl<T: Float> EnsembleLinear<T> {
             bias: Param::new(init.bias(d_in, &[members, 1, d_out], rng)),
         }
     }
+    /// Number of members N (the weight's leading dimension).
     pub fn members(&self) -> usize {
         self.weight.value.dims()[0]
     }
@@ -51,13 +54,19 @@ impl<T: Float> EnsembleLinear<T> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EnsembleMlp<T: Float = f32> {
+    /// The layers, input first; each holds all N members.
     pub layers: Vec<EnsembleLinear<T>>,
+    /// Activation after every layer but the last.
     pub hidden: Activation,
+    /// Activation after the last layer.
     pub output: Activation,
 }
 crate::impl_module!(EnsembleMlp<T> { layers });
 
 impl<T: Float> EnsembleMlp<T> {
+    /// `members` independent MLPs of `cfg`'s sizes and activations, every member initialised on
+    /// its own with `cfg.init`. Panics if `cfg.layer_norm` is set (unsupported here), if
+    /// `members` is 0 or if `cfg.sizes` has fewer than two entries.
     #[track_caller]
     pub fn new(members: usize, cfg: &MlpConfig, rng: &mut impl Rng) -> Self {
         assert!(
@@ -78,6 +87,7 @@ impl<T: Float> EnsembleMlp<T> {
             output: cfg.output,
         }
     }
+    /// Number of members N.
     pub fn members(&self) -> usize {
         self.layers[0].members()
     }

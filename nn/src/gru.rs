@@ -13,7 +13,9 @@ use crate::linear::Linear;
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct GruCell<T: Float = f32> {
+    /// Input-to-hidden weights W_i· and biases b_i·, `d_in → 3·d_hidden`, packed [r | z | n].
     pub input: Linear<T>,
+    /// Hidden-to-hidden weights W_h· and biases b_h·, `d_hidden → 3·d_hidden`, packed [r | z | n].
     pub hidden: Linear<T>,
 }
 crate::impl_module!(GruCell<T> { input, hidden });
@@ -28,6 +30,7 @@ impl<T: Float> GruCell<T> {
             hidden: Linear::new(d_hidden, 3 * d_hidden, true, init, rng),
         }
     }
+    /// Width of the hidden state h.
     pub fn d_hidden(&self) -> usize {
         self.hidden.d_in()
     }

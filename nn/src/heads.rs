@@ -94,13 +94,25 @@ pub fn sample_categorical<T: Float>(logits: &[T], n: usize, rng: &mut impl Rng) 
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LogStd {
     /// A (CleanRL family: AD-RL, VDPO, DFBT): log σ = lo + ½(hi − lo)(tanh(u) + 1), lo = −5, hi = 2.
-    Squash { lo: f64, hi: f64 },
+    Squash {
+        /// Lower bound l of log σ.
+        lo: f64,
+        /// Upper bound h of log σ.
+        hi: f64,
+    },
     /// B (BPQL): clamp(u, lo, hi), lo = −20, hi = 2.
-    Clamp { lo: f64, hi: f64 },
+    Clamp {
+        /// Lower bound of log σ.
+        lo: f64,
+        /// Upper bound of log σ.
+        hi: f64,
+    },
 }
 
 impl LogStd {
+    /// Parameterisation A with the CleanRL family's bounds: log σ squashed into [−5, 2].
     pub const CLEANRL: LogStd = LogStd::Squash { lo: -5.0, hi: 2.0 };
+    /// Parameterisation B with BPQL's bounds: log σ clamped to [−20, 2].
     pub const BPQL: LogStd = LogStd::Clamp { lo: -20.0, hi: 2.0 };
     /// Raw head output -> log σ.
     pub fn apply<T: Float>(self, g: &mut Graph<'_, T>, raw: Var) -> Var {
@@ -151,12 +163,17 @@ pub fn gaussian_sample<T: Float>(
 /// log π(a) = Σ_j [log N(u_j; μ_j, σ_j) − log(c_j(1 − y_j²) + 1e-6)] (algorithms.md §0.4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TanhGaussian {
+    /// Half-width of the action box per dimension, c = (high − low)/2.
     pub scale: Vec<f64>,
+    /// Centre of the action box per dimension, b = (high + low)/2.
     pub bias: Vec<f64>,
+    /// How the raw log-std head output becomes log σ.
     pub log_std: LogStd,
 }
 
 impl TanhGaussian {
+    /// The head for the action box `[low, high]` (one entry per action dimension); panics unless
+    /// both have the same length and every bound is finite with low < high.
     #[track_caller]
     pub fn new(low: &[f64], high: &[f64], log_std: LogStd) -> Self {
         assert!(
@@ -173,6 +190,7 @@ impl TanhGaussian {
             log_std,
         }
     }
+    /// Number of action dimensions A.
     pub fn action_dim(&self) -> usize {
         self.scale.len()
     }

@@ -7,6 +7,8 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+/// How a layer's initial weights and biases are drawn ([`Init::weight`], [`Init::bias`]),
+/// following PyTorch's `nn.Linear` default and `torch.nn.init` schemes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Init {
     /// PyTorch's `nn.Linear` default: weight Kaiming-uniform with a = √5, which is
@@ -14,13 +16,19 @@ pub enum Init {
     TorchDefault,
     /// Kaiming (He) uniform with negative slope `a`: bound = √(2/(1+a²))·√(3/fan_in).
     KaimingUniform {
+        /// Negative slope of the leaky ReLU the layer feeds (0 for a ReLU).
         a: f64,
     },
+    /// U(lo, hi) for weights and biases alike.
     Uniform {
+        /// Lower bound (inclusive).
         lo: f64,
+        /// Upper bound (exclusive).
         hi: f64,
     },
+    /// N(0, std²) for weights and biases alike.
     Normal {
+        /// Standard deviation.
         std: f64,
     },
     /// Glorot: U(±√(6/(fan_in+fan_out))).
@@ -28,9 +36,12 @@ pub enum Init {
     /// A (semi-)orthogonal matrix times `gain`: QR of a Gaussian matrix, column signs fixed
     /// by sign(diag R) so the result is uniformly (Haar) distributed.
     Orthogonal {
+        /// Factor the orthonormal matrix is multiplied by.
         gain: f64,
     },
+    /// Every weight and bias 0.
     Zeros,
+    /// Every weight and bias the given value.
     Constant(f64),
 }
 

@@ -7,8 +7,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct LayerNorm<T: Float = f32> {
+    /// Per-feature scale γ `[d]`, initially 1.
     pub gamma: Param<T>,
+    /// Per-feature shift β `[d]`, initially 0.
     pub beta: Param<T>,
+    /// Added to the variance under the square root; 1e-5 from `new`.
     pub eps: f64,
 }
 crate::impl_module!(LayerNorm<T> { gamma, beta });

@@ -10,20 +10,26 @@ use crate::init::Init;
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Linear<T: Float = f32> {
+    /// Weight `[d_in, d_out]` (the transpose of PyTorch's `nn.Linear.weight`).
     pub weight: Param<T>,
+    /// Bias `[d_out]`, if the layer has one.
     pub bias: Option<Param<T>>,
 }
 crate::impl_module!(Linear<T> { weight, bias });
 
 impl<T: Float> Linear<T> {
+    /// A `d_in → d_out` layer, with a bias if `bias` is true; weight and bias drawn from `rng` by
+    /// `init` (fan_in = `d_in`).
     pub fn new(d_in: usize, d_out: usize, bias: bool, init: Init, rng: &mut impl Rng) -> Self {
         let weight = Param::new(init.weight(&[d_in, d_out], rng));
         let bias = bias.then(|| Param::new(init.bias(d_in, &[d_out], rng)));
         Linear { weight, bias }
     }
+    /// Input width (rows of the weight).
     pub fn d_in(&self) -> usize {
         self.weight.value.dims()[0]
     }
+    /// Output width (columns of the weight).
     pub fn d_out(&self) -> usize {
         self.weight.value.dims()[1]
     }
@@ -38,12 +44,19 @@ impl<T: Float> Linear<T> {
 /// Elementwise nonlinearities used between layers.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Activation {
+    /// No nonlinearity (a linear output).
     Identity,
+    /// max(x, 0).
     Relu,
+    /// x for x > 0, `slope·x` otherwise; the value is the slope.
     LeakyRelu(f64),
+    /// x for x > 0, `α·(e^x − 1)` otherwise; the value is α.
     Elu(f64),
+    /// tanh x.
     Tanh,
+    /// The logistic function 1/(1 + e^−x).
     Sigmoid,
+    /// ln(1 + e^x).
     Softplus,
     /// GELU, tanh approximation
     Gelu,
@@ -52,6 +65,7 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// Applies the nonlinearity to `x` elementwise (`Identity` returns `x` itself, adding no node).
     pub fn apply<T: Float>(self, g: &mut Graph<'_, T>, x: Var) -> Var {
         match self {
             Activation::Identity => x,

@@ -13,10 +13,15 @@ use crate::module::{Module, join};
 /// hidden linear layer (before its activation), and the initialiser.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MlpConfig {
+    /// Layer widths, input first and output last: `[d_in, h1, .., d_out]` (at least two).
     pub sizes: Vec<usize>,
+    /// Activation after each hidden layer; ReLU from `new`.
     pub hidden: Activation,
+    /// Activation after the last layer; `Identity` from `new`.
     pub output: Activation,
+    /// A LayerNorm after each hidden linear layer, before its activation; off from `new`.
     pub layer_norm: bool,
+    /// Initialiser of every linear layer; [`Init::TorchDefault`] from `new`.
     pub init: Init,
 }
 
@@ -31,22 +36,27 @@ impl MlpConfig {
             init: Init::TorchDefault,
         }
     }
+    /// With activation `a` after every hidden layer.
     pub fn hidden(mut self, a: Activation) -> Self {
         self.hidden = a;
         self
     }
+    /// With activation `a` after the last layer.
     pub fn output(mut self, a: Activation) -> Self {
         self.output = a;
         self
     }
+    /// With (`true`) or without a LayerNorm after each hidden linear layer.
     pub fn layer_norm(mut self, on: bool) -> Self {
         self.layer_norm = on;
         self
     }
+    /// With `init` for every linear layer.
     pub fn init(mut self, init: Init) -> Self {
         self.init = init;
         self
     }
+    /// The MLP this config describes, drawn from `rng` ([`Mlp::new`]).
     pub fn build<T: Float>(&self, rng: &mut impl Rng) -> Mlp<T> {
         Mlp::new(self, rng)
     }
@@ -57,13 +67,19 @@ impl MlpConfig {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Mlp<T: Float = f32> {
+    /// The linear layers, input first: `sizes.len() − 1` of them.
     pub layers: Vec<Linear<T>>,
+    /// One LayerNorm per hidden layer, or empty when built without.
     pub norms: Vec<LayerNorm<T>>,
+    /// Activation after each hidden layer.
     pub hidden: Activation,
+    /// Activation after the last layer.
     pub output: Activation,
 }
 
 impl<T: Float> Mlp<T> {
+    /// Builds the layers `cfg` describes, drawing them from `rng` in order; panics if
+    /// `cfg.sizes` has fewer than two entries.
     #[track_caller]
     pub fn new(cfg: &MlpConfig, rng: &mut impl Rng) -> Self {
         assert!(
@@ -91,9 +107,11 @@ impl<T: Float> Mlp<T> {
             output: cfg.output,
         }
     }
+    /// Input width, `sizes[0]`.
     pub fn d_in(&self) -> usize {
         self.layers[0].d_in()
     }
+    /// Output width, the last of `sizes`.
     pub fn d_out(&self) -> usize {
         self.layers.last().unwrap().d_out()
     }

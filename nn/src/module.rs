@@ -6,6 +6,9 @@
 
 use autograd::{Float, Param};
 
+/// A model seen as its parameters (see the module docs): every layer implements it, and a
+/// struct of layers gets it from [`impl_module!`](crate::impl_module). Optimisers, Polyak
+/// updates and save/load all work through it.
 pub trait Module<T: Float = f32> {
     /// Calls `f` on every parameter, in visit order.
     fn visit<'s>(&'s self, f: &mut dyn FnMut(&'s Param<T>));

@@ -18,13 +18,18 @@ use serde::{Deserialize, Serialize};
 use crate::error::NnError;
 use crate::module::Module;
 
+/// The `format` header of a parameter file; loading refuses any other.
 pub const PARAMS_FORMAT: &str = "delayrl-params";
+/// The format version this build writes, and the only one it reads.
 pub const PARAMS_VERSION: u32 = 1;
 
+/// One entry of a [`ParamsFile`]: a parameter's dotted name and its values.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct NamedTensor<T: Float> {
+    /// Dotted name from [`Module::visit_named`], e.g. `layer0.weight`.
     pub name: String,
+    /// The parameter's shape and values.
     pub tensor: Tensor<T>,
 }
 
@@ -32,9 +37,14 @@ pub struct NamedTensor<T: Float> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct ParamsFile<T: Float = f32> {
+    /// [`PARAMS_FORMAT`] in a valid file.
     pub format: String,
+    /// Format version; this build reads only [`PARAMS_VERSION`].
     pub version: u32,
+    /// Element type of every tensor, `f32` or `f64` (`Float::NAME`); loading into a model of
+    /// the other type fails.
     pub dtype: String,
+    /// Every parameter, in the model's visit order.
     pub tensors: Vec<NamedTensor<T>>,
 }
 

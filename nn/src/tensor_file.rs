@@ -33,12 +33,17 @@ pub const MODEL_FORMAT: &str = "delayrl-params";
 /// One tensor of a file: its dtype, shape and little-endian bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RawTensor {
+    /// Element type as the file declares it (`F32`, `F64`, `U8`, ...).
     pub dtype: Dtype,
+    /// Dimensions, outermost first.
     pub shape: Vec<usize>,
+    /// The elements, row-major and little-endian: numel × the dtype's size in bytes.
     pub bytes: Vec<u8>,
 }
 
 impl RawTensor {
+    /// An `F32` tensor of `shape` from row-major `values`; a length mismatch is not caught here
+    /// but when the file is written ([`TensorFile::to_bytes`]).
     pub fn f32(shape: &[usize], values: &[f32]) -> Self {
         RawTensor {
             dtype: Dtype::F32,
@@ -46,6 +51,8 @@ impl RawTensor {
             bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
         }
     }
+    /// An `F64` tensor of `shape` from row-major `values`; a length mismatch is caught when the
+    /// file is written.
     pub fn f64(shape: &[usize], values: &[f64]) -> Self {
         RawTensor {
             dtype: Dtype::F64,
@@ -61,6 +68,7 @@ impl RawTensor {
             bytes: values.iter().map(|&b| b as u8).collect(),
         }
     }
+    /// Number of elements, the product of the shape (1 for a scalar).
     pub fn numel(&self) -> usize {
         self.shape.iter().product()
     }
@@ -69,25 +77,33 @@ impl RawTensor {
 /// A whole `.safetensors` file in memory: tensors by name (sorted) and the metadata.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TensorFile {
+    /// (name, tensor) pairs sorted by name; [`TensorFile::insert`] keeps them sorted.
     pub tensors: Vec<(String, RawTensor)>,
+    /// The header's `__metadata__` string map (e.g. `format`, see [`MODEL_FORMAT`]); empty if
+    /// the file has none.
     pub metadata: HashMap<String, String>,
 }
 
 impl TensorFile {
+    /// An empty file: no tensors, no metadata.
     pub fn new() -> Self {
         TensorFile::default()
     }
+    /// Adds `t` under `name`, replacing any tensor of that name, and keeps the list sorted.
     pub fn insert(&mut self, name: &str, t: RawTensor) {
         self.tensors.retain(|(n, _)| n != name);
         self.tensors.push((name.to_string(), t));
         self.tensors.sort_by(|a, b| a.0.cmp(&b.0));
     }
+    /// Sets metadata `key` to `value`, replacing an earlier value.
     pub fn set_meta(&mut self, key: &str, value: impl Into<String>) {
         self.metadata.insert(key.to_string(), value.into());
     }
+    /// Metadata value of `key`, if set.
     pub fn meta(&self, key: &str) -> Option<&str> {
         self.metadata.get(key).map(String::as_str)
     }
+    /// The tensor named `name`, if present.
     pub fn get(&self, name: &str) -> Option<&RawTensor> {
         self.tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t)
     }

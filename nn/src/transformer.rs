@@ -22,11 +22,17 @@ fn reborrow<'b>(rng: &'b mut Option<&mut dyn rand::Rng>) -> Option<&'b mut dyn r
 /// Shape of a block.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BlockConfig {
+    /// Width d of every token vector.
     pub d_model: usize,
+    /// Attention heads; must divide `d_model`.
     pub heads: usize,
+    /// Hidden width of the feed-forward sub-layer.
     pub d_ff: usize,
+    /// Dropout probability on each sub-layer's output, in [0, 1); 0.1 from `new`.
     pub dropout: f64,
+    /// Activation of the feed-forward hidden layer; GELU (tanh form) from `new`.
     pub activation: Activation,
+    /// Initialiser of every linear layer; [`Init::TorchDefault`] from `new`.
     pub init: Init,
     /// LayerNorm before each sub-layer (pre-LN, GPT-2 and the belief transformers) or after
     /// each residual sum (post-LN, the original Transformer and PyTorch's default
@@ -60,19 +66,30 @@ impl BlockConfig {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EncoderBlock<T: Float = f32> {
+    /// LayerNorm of the attention sub-layer: before it (pre-LN) or after its residual sum (post-LN).
     pub ln1: LayerNorm<T>,
+    /// Multi-head self-attention.
     pub attn: MultiHeadAttention<T>,
+    /// LayerNorm of the feed-forward sub-layer, placed as `ln1`.
     pub ln2: LayerNorm<T>,
+    /// First feed-forward layer W₁, `d_model → d_ff`.
     pub ff1: Linear<T>,
+    /// Second feed-forward layer W₂, `d_ff → d_model`.
     pub ff2: Linear<T>,
+    /// Dropout on each sub-layer's output, before the residual sum.
     pub dropout: Dropout,
+    /// The feed-forward activation `act`.
     pub activation: Activation,
+    /// Pre-LN (true) or post-LN (false), see [`BlockConfig::norm_first`]; a block saved before
+    /// the field existed loads as pre-LN.
     #[serde(default = "pre_layer_norm")]
     pub norm_first: bool,
 }
 crate::impl_module!(EncoderBlock<T> { ln1, attn, ln2, ff1, ff2 });
 
 impl<T: Float> EncoderBlock<T> {
+    /// A block of `cfg`'s shape, drawn from `rng`; panics unless `cfg.heads` divides
+    /// `cfg.d_model` and 0 ≤ `cfg.dropout` < 1.
     pub fn new(cfg: &BlockConfig, rng: &mut impl Rng) -> Self {
         EncoderBlock {
             ln1: LayerNorm::new(cfg.d_model),
@@ -139,18 +156,23 @@ impl<T: Float> EncoderBlock<T> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct TransformerEncoder<T: Float = f32> {
+    /// The blocks, applied in order.
     pub blocks: Vec<EncoderBlock<T>>,
+    /// LayerNorm after the last block.
     pub final_ln: LayerNorm<T>,
 }
 crate::impl_module!(TransformerEncoder<T> { blocks, final_ln });
 
 impl<T: Float> TransformerEncoder<T> {
+    /// `layers` blocks of `cfg`'s shape, then the final LayerNorm.
     pub fn new(layers: usize, cfg: &BlockConfig, rng: &mut impl Rng) -> Self {
         TransformerEncoder {
             blocks: (0..layers).map(|_| EncoderBlock::new(cfg, rng)).collect(),
             final_ln: LayerNorm::new(cfg.d_model),
         }
     }
+    /// x: `[B, T, d]` -> `[B, T, d]`: every block in turn with the same `mask`, then the final
+    /// LayerNorm; `train_rng: None` = evaluation (no dropout).
     pub fn forward<'a>(
         &'a self,
         g: &mut Graph<'a, T>,

@@ -7,11 +7,17 @@ use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_l
 use crate::error::NnError;
 use crate::module::Module;
 
+/// Hyperparameters of [`Adam`]; `Default` is PyTorch's `torch.optim.Adam`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamConfig {
+    /// Learning rate; default 1e-3.
     pub lr: f64,
+    /// Decay rates (β₁, β₂) of the first- and second-moment averages; default (0.9, 0.999).
     pub betas: (f64, f64),
+    /// Added to the bias-corrected √v in the denominator (outside the root, as PyTorch);
+    /// default 1e-8.
     pub eps: f64,
+    /// Weight decay λ, as L2 or decoupled according to `decoupled`; default 0.
     pub weight_decay: f64,
     /// true: AdamW's decoupled decay θ ← θ(1 − lr·λ); false: PyTorch Adam's L2 (g ← g + λθ).
     pub decoupled: bool,
@@ -31,6 +37,7 @@ impl Default for AdamConfig {
 }
 
 impl AdamConfig {
+    /// PyTorch's Adam defaults with learning rate `lr`.
     pub fn lr(lr: f64) -> Self {
         AdamConfig {
             lr,
@@ -53,6 +60,7 @@ impl AdamConfig {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Adam<T: Float = f32> {
+    /// The hyperparameters; `lr` may change between steps ([`Optimizer::set_lr`]).
     pub cfg: AdamConfig,
     m: Vec<Tensor<T>>,
     v: Vec<Tensor<T>>,
@@ -60,6 +68,8 @@ pub struct Adam<T: Float = f32> {
 }
 
 impl<T: Float> Adam<T> {
+    /// Zero moments and step counts for every parameter of `model`, in visit order; it must then
+    /// step this model (another one panics at `step`).
     pub fn new<M: Module<T>>(model: &M, cfg: AdamConfig) -> Self {
         let m = zeros_like(model);
         let v = zeros_like(model);

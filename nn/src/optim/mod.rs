@@ -17,10 +17,14 @@ use autograd::{Float, Grads, Param, Shape, Tensor};
 use crate::error::NnError;
 use crate::module::Module;
 
+/// An update rule with state per parameter, applied to a [`Module`] with the gradients of
+/// one backward pass.
 pub trait Optimizer<T: Float = f32> {
     /// One update of every parameter of `model` that has a gradient in `grads`.
     fn step<M: Module<T>>(&mut self, model: &mut M, grads: &Grads<T>);
+    /// The current learning rate.
     fn lr(&self) -> f64;
+    /// Changes the learning rate for the following steps (e.g. from an [`LrSchedule`]).
     fn set_lr(&mut self, lr: f64);
 }
 

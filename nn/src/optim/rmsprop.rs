@@ -7,13 +7,21 @@ use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_l
 use crate::error::NnError;
 use crate::module::Module;
 
+/// Hyperparameters of [`RmsProp`]; [`RmsPropConfig::lr`] fills in PyTorch's defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RmsPropConfig {
+    /// Learning rate (PyTorch's default 1e-2).
     pub lr: f64,
+    /// Smoothing constant α of the running averages E[g²] and E[g]; default 0.99.
     pub alpha: f64,
+    /// Added to the root of the average in the denominator; default 1e-8.
     pub eps: f64,
+    /// Momentum μ of the update buffer; default 0 (none; only a positive value takes effect).
     pub momentum: f64,
+    /// Centred RMSprop: divide by √(E[g²] − E[g]²), a variance estimate, instead of √E[g²];
+    /// default false.
     pub centered: bool,
+    /// L2 penalty λ added to the gradient (g + λθ); default 0.
     pub weight_decay: f64,
 }
 
@@ -31,9 +39,12 @@ impl RmsPropConfig {
     }
 }
 
+/// RMSprop with PyTorch's update rule. State per parameter, in visit order: E[g²], E[g]
+/// (used when centred) and the momentum buffer.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct RmsProp<T: Float = f32> {
+    /// The hyperparameters; `lr` may change between steps ([`Optimizer::set_lr`]).
     pub cfg: RmsPropConfig,
     square_avg: Vec<Tensor<T>>,
     grad_avg: Vec<Tensor<T>>,
@@ -41,6 +52,8 @@ pub struct RmsProp<T: Float = f32> {
 }
 
 impl<T: Float> RmsProp<T> {
+    /// Zero state for every parameter of `model`, in visit order; it must then step this model
+    /// (another one panics at `step`).
     pub fn new<M: Module<T>>(model: &M, cfg: RmsPropConfig) -> Self {
         RmsProp {
             cfg,
@@ -49,6 +62,7 @@ impl<T: Float> RmsProp<T> {
             momentum: zeros_like(model),
         }
     }
+    /// Checks restored state against `model`, naming the first mismatching parameter.
     pub fn check_compatible<M: Module<T>>(&self, model: &M) -> Result<(), NnError> {
         check_state(
             "RmsProp",

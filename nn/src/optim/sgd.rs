@@ -7,16 +7,24 @@ use super::{Optimizer, check_state, flush_subnormal, for_each_with_grad, zeros_l
 use crate::error::NnError;
 use crate::module::Module;
 
+/// Hyperparameters of [`Sgd`] (`torch.optim.SGD`); [`SgdConfig::lr`] starts from plain SGD.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SgdConfig {
+    /// Learning rate.
     pub lr: f64,
+    /// Momentum μ; 0 (the default of `lr`) for plain SGD.
     pub momentum: f64,
+    /// Dampening: each step's direction enters the momentum buffer scaled by 1 − dampening
+    /// (not on the first step); default 0.
     pub dampening: f64,
+    /// Nesterov momentum (needs momentum > 0 and dampening 0); default false.
     pub nesterov: bool,
+    /// L2 penalty λ added to the gradient (g + λθ); default 0.
     pub weight_decay: f64,
 }
 
 impl SgdConfig {
+    /// Plain SGD with learning rate `lr`: no momentum, dampening, Nesterov or weight decay.
     pub fn lr(lr: f64) -> Self {
         SgdConfig {
             lr,
@@ -26,29 +34,37 @@ impl SgdConfig {
             weight_decay: 0.0,
         }
     }
+    /// With momentum `m`.
     pub fn momentum(mut self, m: f64) -> Self {
         self.momentum = m;
         self
     }
+    /// With Nesterov momentum on or off ([`Sgd::new`] panics if on without momentum).
     pub fn nesterov(mut self, on: bool) -> Self {
         self.nesterov = on;
         self
     }
+    /// With L2 weight decay `wd`.
     pub fn weight_decay(mut self, wd: f64) -> Self {
         self.weight_decay = wd;
         self
     }
 }
 
+/// SGD with PyTorch's update rule: one momentum buffer per parameter, in visit order, set to
+/// the first step's direction and accumulated after that.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Sgd<T: Float = f32> {
+    /// The hyperparameters; `lr` may change between steps ([`Optimizer::set_lr`]).
     pub cfg: SgdConfig,
     momentum: Vec<Tensor<T>>,
     started: Vec<bool>,
 }
 
 impl<T: Float> Sgd<T> {
+    /// Zero momentum buffers for every parameter of `model`, in visit order; panics if `cfg` asks
+    /// for Nesterov without momentum or with dampening.
     #[track_caller]
     pub fn new<M: Module<T>>(model: &M, cfg: SgdConfig) -> Self {
         assert!(
@@ -63,6 +79,7 @@ impl<T: Float> Sgd<T> {
             started,
         }
     }
+    /// Checks restored state against `model`, naming the first mismatching parameter.
     pub fn check_compatible<M: Module<T>>(&self, model: &M) -> Result<(), NnError> {
         check_state(
             "Sgd",
