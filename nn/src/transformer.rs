@@ -66,7 +66,8 @@ impl BlockConfig {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EncoderBlock<T: Float = f32> {
-    /// LayerNorm of the attention sub-layer: before it (pre-LN) or after its residual sum (post-LN).
+    /// LayerNorm of the attention sub-layer: before it (pre-LN), or after its residual sum
+    /// (post-LN).
     pub ln1: LayerNorm<T>,
     /// Multi-head self-attention.
     pub attn: MultiHeadAttention<T>,

@@ -1,7 +1,7 @@
 //! Elementwise loops that either overwrite (`fresh`: the buffer's contents are stale) or add
 //! into a gradient buffer. Branching once outside the loop keeps each loop a plain zip.
 //!
-//! Every loop runs through [`dispatch`]: compiled for AVX2 + FMA where the machine has it
+//! Every loop runs through `dispatch`: compiled for AVX2 + FMA where the machine has it
 //! (twice baseline SSE2's lanes), for baseline x86-64 otherwise. The closures are inlined
 //! into the dispatched loop, and neither build contracts a·b + c or reorders a sum, so both
 //! give the same bits (tests/tests/gradcheck/builds.rs runs both).

@@ -12,13 +12,13 @@ use crate::module::Module;
 pub struct RmsPropConfig {
     /// Learning rate (PyTorch's default 1e-2).
     pub lr: f64,
-    /// Smoothing constant α of the running averages E[g²] and E[g]; default 0.99.
+    /// Smoothing constant α of the running averages `E[g²]` and `E[g]`; default 0.99.
     pub alpha: f64,
     /// Added to the root of the average in the denominator; default 1e-8.
     pub eps: f64,
     /// Momentum μ of the update buffer; default 0 (none; only a positive value takes effect).
     pub momentum: f64,
-    /// Centred RMSprop: divide by √(E[g²] − E[g]²), a variance estimate, instead of √E[g²];
+    /// Centred RMSprop: divide by `√(E[g²] − E[g]²)`, a variance estimate, instead of `√E[g²]`;
     /// default false.
     pub centered: bool,
     /// L2 penalty λ added to the gradient (g + λθ); default 0.
@@ -39,7 +39,7 @@ impl RmsPropConfig {
     }
 }
 
-/// RMSprop with PyTorch's update rule. State per parameter, in visit order: E[g²], E[g]
+/// RMSprop with PyTorch's update rule. State per parameter, in visit order: `E[g²]`, `E[g]`
 /// (used when centred) and the momentum buffer.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
