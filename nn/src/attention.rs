@@ -76,7 +76,8 @@ impl<'m> AttentionMask<'m> {
     }
 }
 
-/// softmax(Q Kᵀ/√d + mask) V per head, with input and output projections.
+/// softmax(Q Kᵀ/√dh + mask) V per head (dh = d_model / heads, the head width), with input and
+/// output projections.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct MultiHeadAttention<T: Float = f32> {

@@ -68,8 +68,8 @@ impl Init {
         }
         Tensor::from_vec(shape, data.into_iter().map(T::from_f64).collect())
     }
-    /// A bias of length `d_out` for a layer with `fan_in` inputs (`[N, 1, d_out]` for ensembles
-    /// when `members` is given).
+    /// A bias of `shape` (`[d_out]`, or `[N, 1, d_out]` for an ensemble) for a layer with
+    /// `fan_in` inputs; `fan_in` sets the bound of the PyTorch-default and Kaiming schemes.
     pub fn bias<T: Float>(&self, fan_in: usize, shape: &[usize], rng: &mut impl Rng) -> Tensor<T> {
         let n: usize = shape.iter().product();
         let vals: Vec<f64> = match *self {

@@ -80,9 +80,11 @@ pub trait Lanes: Sized + Copy {
     fn vadd<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
     /// Lane-wise a · b (a plain multiply, rounded before any later add).
     fn vmul<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
-    /// The vector of the first `count` elements of `x` (unaligned).
+    /// The vector of the first [`vcount`](Lanes::vcount) elements of `x` (unaligned; panics if
+    /// `x` is shorter).
     fn vload<S: Simd>(x: &[Self]) -> Self::V<S>;
-    /// Writes `v` over the first `count` elements of `x`.
+    /// Writes `v` over the first [`vcount`](Lanes::vcount) elements of `x` (panics if `x` is
+    /// shorter).
     fn vstore<S: Simd>(x: &mut [Self], v: Self::V<S>);
 }
 
