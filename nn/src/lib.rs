@@ -11,6 +11,7 @@
 //! - The f64 gradient check ([`gradcheck`]): the suite's harness, for a user's own ops, losses
 //!   and modules.
 //! - Initialisers ([`Init`]), optimisers ([`optim`]), save/load ([`serialize`]: checked JSON; [`tensor_file`]: `.safetensors`).
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod attention;

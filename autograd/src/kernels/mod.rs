@@ -74,12 +74,17 @@ pub trait Lanes: Sized + Copy {
     type V<S: Simd>: Copy;
     /// Elements per vector.
     fn vcount<S: Simd>() -> usize;
+    /// A vector with `v` in every lane.
     fn vsplat<S: Simd>(simd: S, v: Self) -> Self::V<S>;
+    /// Lane-wise a + b.
     fn vadd<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
+    /// Lane-wise a · b (a plain multiply, rounded before any later add).
     fn vmul<S: Simd>(simd: S, a: Self::V<S>, b: Self::V<S>) -> Self::V<S>;
-    /// The vector of the first `count` elements of `x` (unaligned).
+    /// The vector of the first [`vcount`](Lanes::vcount) elements of `x` (unaligned; panics if
+    /// `x` is shorter).
     fn vload<S: Simd>(x: &[Self]) -> Self::V<S>;
-    /// Writes `v` over the first `count` elements of `x`.
+    /// Writes `v` over the first [`vcount`](Lanes::vcount) elements of `x` (panics if `x` is
+    /// shorter).
     fn vstore<S: Simd>(x: &mut [Self], v: Self::V<S>);
 }
 
