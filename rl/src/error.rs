@@ -6,31 +6,40 @@ use std::path::Path;
 use envs::EnvError;
 use nn::NnError;
 
+/// Everything that can fail in the rl crate; `Display` gives the one line shown to the user.
 #[derive(Debug)]
 pub enum RlError {
+    /// An environment failed to build, reset or step (bad spec, wrong action).
     Env(EnvError),
+    /// A tensor, layer, optimiser or safetensors file failed (shape mismatch, bad file, ...).
     Nn(NnError),
     /// A bad run configuration (unknown key, value out of range, wrong action space, ...).
     Config(String),
     /// Reading or writing a file failed.
     Io {
+        /// The file's path, as displayed.
         path: String,
+        /// The OS error's message.
         message: String,
     },
     /// A checkpoint cannot be used (corrupt, truncated, or of another run).
     Checkpoint {
+        /// The checkpoint file's path, as displayed.
         path: String,
+        /// What is wrong with it.
         message: String,
     },
 }
 
 impl RlError {
+    /// An [`RlError::Io`] naming `path` and the OS error `e`.
     pub fn io(path: &Path, e: std::io::Error) -> Self {
         RlError::Io {
             path: path.display().to_string(),
             message: e.to_string(),
         }
     }
+    /// An [`RlError::Config`] with `message`.
     pub fn config(message: impl Into<String>) -> Self {
         RlError::Config(message.into())
     }

@@ -28,7 +28,9 @@ use crate::replay::{ActionCoding, Batch, Columns, Replay};
 /// Where training stands: env steps taken and episodes completed so far.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Clock {
+    /// Agent steps (env steps of the delayed env) taken so far, warm-up included.
     pub step: u64,
+    /// Training episodes completed so far.
     pub episode: u64,
 }
 
@@ -43,6 +45,8 @@ pub enum Mode {
 
 /// Acting on what the delayed agent may see at decision t, and nothing else.
 pub trait Policy {
+    /// The action for decision t, from the agent's view alone. `Greedy` must not explore;
+    /// `rng` is the loop's (or the evaluation's) stream, for the policies that sample.
     fn act(
         &mut self,
         view: &AgentView,
@@ -55,7 +59,10 @@ pub trait Policy {
 /// A privileged acting protocol (see the module docs). `mode()` names it; a run records the
 /// name in its summary.
 pub trait PrivilegedPolicy {
+    /// The protocol's name (e.g. DIDA's expert acting), recorded as the run's firewall mode.
     fn mode(&self) -> &'static str;
+    /// [`Policy::act`] with the fresher information of `privileged` as well: acting a
+    /// protocol the run's config named, never the default.
     fn act_privileged(
         &mut self,
         view: &AgentView,
@@ -69,6 +76,7 @@ pub trait PrivilegedPolicy {
 /// What an update knows about where the run stands.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateContext {
+    /// Env steps and episodes at the time of the update.
     pub clock: Clock,
     /// Updates done before this one (policy delays count these, not env steps).
     pub update: u64,
@@ -80,6 +88,7 @@ pub trait OffPolicyLearner: Policy {
     fn columns(&self) -> Columns;
     /// How its actions are stored.
     fn action_coding(&self) -> ActionCoding;
+    /// The discount γ of its targets; the replay uses it for its n-step returns.
     fn gamma(&self) -> f64;
     /// Samples one update needs available in the replay.
     fn batch_size(&self) -> usize;
@@ -196,11 +205,17 @@ impl<T: OffPolicyLearner + ?Sized> OffPolicyLearner for Box<T> {
 /// One evaluation: deterministic returns of the policy over separately seeded episodes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
+    /// The training step (agent steps) at which the evaluation ran.
     pub step: u64,
+    /// The mean episode return.
     pub mean: f64,
+    /// The median episode return (mean of the two middle ones for an even count).
     pub median: f64,
+    /// The population standard deviation of the returns (divided by n).
     pub std: f64,
+    /// The smallest episode return.
     pub min: f64,
+    /// The largest episode return.
     pub max: f64,
     /// Every episode's return, in episode order.
     pub returns: Vec<f64>,
@@ -329,10 +344,19 @@ pub enum Event<'a> {
     /// An env step was taken (`clock.step` is its number).
     Step,
     /// A training episode ended.
-    Episode { episode: u64, ret: f64, length: u64 },
+    Episode {
+        /// The episode's number, 1-based (`clock.episode` once it is counted).
+        episode: u64,
+        /// The episode's undiscounted return.
+        ret: f64,
+        /// The episode's length in agent steps.
+        length: u64,
+    },
     /// An evaluation ran; `updates` are the means of the learner's metrics since the last one.
     Evaluation {
+        /// The evaluation just run.
         eval: &'a Evaluation,
+        /// The means of the learner's update metrics since the previous evaluation, by name.
         updates: &'a [(String, f64)],
     },
 }
@@ -353,7 +377,9 @@ pub fn report_evaluation(
 
 /// A whole training run, whatever its loop.
 pub trait Learner {
+    /// Where the run stands (agent steps and episodes done).
     fn clock(&self) -> Clock;
+    /// The run's length in agent steps, from its config.
     fn total_steps(&self) -> u64;
     /// Every evaluation so far (the last one at `total_steps`).
     fn evaluations(&self) -> &[Evaluation];
@@ -397,6 +423,7 @@ pub trait Learner {
 pub struct MetricSums(pub Vec<(String, f64, u64)>);
 
 impl MetricSums {
+    /// Adds one update's metrics to the sums; each name is averaged over the updates that report it.
     pub fn add(&mut self, metrics: Vec<(&'static str, f64)>) {
         for (k, v) in metrics {
             match self.0.iter_mut().find(|(name, ..)| name == k) {

@@ -6,6 +6,7 @@ use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use serde::Serialize;
 
+/// The policy of a fixed-policy rollout.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FixedPolicy {
     /// The zero action: zeros for a box, the env's no-op for a discrete space.
@@ -14,16 +15,26 @@ pub enum FixedPolicy {
     Random,
 }
 
+/// The return statistics of [`run_fixed_policy`], printed by `delayrl rollout` (serialised as JSON).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ReturnStats {
+    /// The name of the agent's environment (delay wrapper included).
     pub env: String,
+    /// `"zero"` or `"random"`.
     pub policy: String,
+    /// The number of episodes rolled out.
     pub episodes: usize,
+    /// The base seed: episode i resets with `seed + i`.
     pub seed: u64,
+    /// The mean undiscounted episode return.
     pub return_mean: f64,
+    /// The sample standard deviation of the returns (n − 1 in the denominator; 0 for one episode).
     pub return_std: f64,
+    /// The smallest episode return.
     pub return_min: f64,
+    /// The largest episode return.
     pub return_max: f64,
+    /// The mean episode length, in agent steps.
     pub length_mean: f64,
 }
 

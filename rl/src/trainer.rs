@@ -41,12 +41,16 @@ use crate::learner::{
 };
 use crate::replay::{Priority, Replay, ReplayConfig, Row, ViewLayout};
 
+/// Prioritised experience replay (Schaul et al. 2016), the `[trainer.per]` table; defaults
+/// to the proportional variant, α = 0.6, β₀ = 0.4 (algorithms.md §3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PerConfig {
+    /// α, how strongly priorities shape sampling: P(i) ∝ p_i^α (0: uniform). In [0, 1]; default 0.6.
     pub alpha: f64,
     /// β at the start; annealed linearly to 1 at the last step.
     pub beta0: f64,
+    /// How a row's priority is derived from its |δ| (default proportional, p = |δ| + 1e-6).
     pub priority: Priority,
 }
 
@@ -61,9 +65,12 @@ impl Default for PerConfig {
     }
 }
 
+/// The off-policy loop's settings, the `[trainer]` table of a run config; the defaults are
+/// algorithms.md §21's verified CartPole settings. [`OffPolicyConfig::validate`] checks the ranges.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OffPolicyConfig {
+    /// The run's length in agent steps (default 100,000; ≥ 1).
     pub total_steps: u64,
     /// Uniformly random actions up to this step (the warm-up).
     pub random_steps: u64,
@@ -74,15 +81,21 @@ pub struct OffPolicyConfig {
     pub train_freq: u64,
     /// ... of this many gradient updates (the update-to-data ratio is their quotient).
     pub updates_per_step: u64,
+    /// Replay capacity in rows (transitions); the oldest are overwritten. Default 100,000, at most 10⁸.
     pub buffer_size: usize,
+    /// The n of n-step returns (default 1: one-step TD; in 1..=1000).
     pub n_step: usize,
     /// Each sample's length m drawn uniformly from 1..=n_step (DFBT-SAC's multi-step
     /// bootstrapping, algorithms.md §14) instead of m = n_step.
     pub n_step_uniform: bool,
     /// Prioritised replay (absent: uniform).
     pub per: Option<PerConfig>,
+    /// Evaluate every this many agent steps, and at `total_steps` (default 10,000).
     pub eval_every: u64,
+    /// Greedy episodes per evaluation (default 10).
     pub eval_episodes: usize,
+    /// The training seed: the env's episode seeds, the exploration stream, the replay's
+    /// sampling and the evaluation seeds all derive from it (default 1).
     pub seed: u64,
     /// Anneal the learning rate linearly from its initial value to this fraction of it by
     /// the last step (1.0: constant). A decaying rate keeps the final greedy policy from
@@ -309,8 +322,11 @@ struct TrainerFile {
 /// One training run: env, replay, learner and loop state. `run_until` advances it;
 /// `save_checkpoint` / `restore` make it resumable bit-exactly.
 pub struct Trainer<A: OffPolicyLearner> {
+    /// The env spec the loop trains on (delays included).
     pub spec: EnvSpec,
+    /// The loop's settings, as validated by [`Trainer::new`].
     pub cfg: OffPolicyConfig,
+    /// The learner being trained.
     pub agent: A,
     env: LoopEnv,
     replay: Replay,
@@ -321,6 +337,11 @@ pub struct Trainer<A: OffPolicyLearner> {
 }
 
 impl<A: OffPolicyLearner> Trainer<A> {
+    /// A fresh run at step 0: builds the env and the replay the learner asks for, and resets
+    /// the first episode.
+    ///
+    /// Errors on an invalid `cfg`, an env that fails to build, `privileged_acting` without a
+    /// protocol or under random delays, and feature columns under random delays.
     pub fn new(spec: &EnvSpec, mut agent: A, cfg: &OffPolicyConfig) -> Result<Self, RlError> {
         cfg.validate()?;
         let aux = cfg
@@ -433,6 +454,7 @@ impl<A: OffPolicyLearner> Trainer<A> {
         }
     }
 
+    /// Where the run stands (agent steps and episodes done).
     pub fn clock(&self) -> Clock {
         self.state.clock
     }
@@ -442,6 +464,7 @@ impl<A: OffPolicyLearner> Trainer<A> {
             LoopEnv::Random(e) => e.name().to_string(),
         }
     }
+    /// The replay buffer the loop fills.
     pub fn replay(&self) -> &Replay {
         &self.replay
     }
@@ -767,8 +790,12 @@ pub struct EnvDims {
     /// dim x = |S| + Δ·|A| (one-hot |A| for a discrete space); under random delays
     /// |S| + K·|A| + 2K (the delays' one-hots).
     pub view_dim: usize,
+    /// The size |S| of the true (undelayed) state, the inner env's observation.
     pub state_dim: usize,
+    /// The env's action space.
     pub space: Space,
+    /// The env's name, for messages.
     pub name: String,
+    /// Constant-delay (obs and action delays) or random-delay (buffer length K) layout of the view.
     pub layout: ViewLayout,
 }

@@ -51,9 +51,15 @@ use crate::error::RlError;
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ActionCoding {
     /// `n` actions: stored as the index (one value), one-hot in views.
-    Discrete { n: usize },
+    Discrete {
+        /// The number of actions |A|.
+        n: usize,
+    },
     /// `dim` real values, stored and viewed as they are.
-    Continuous { dim: usize },
+    Continuous {
+        /// The action's dimension.
+        dim: usize,
+    },
 }
 
 impl ActionCoding {
@@ -97,12 +103,17 @@ pub enum ViewLayout {
     /// Constant delays (and i.i.d. staleness at its bound k): rows are env steps,
     /// x_d = (s_{max(0, k−Δ)}, a_{d−Δ}, …, a_{d−1}) with Δ = Δo + Δa, d = k − Δa.
     Constant {
+        /// Δo, the observation delay in steps.
         obs_delay: usize,
+        /// Δa, the action delay in steps.
         action_delay: usize,
     },
     /// Random delays with monotone arrival: rows are agent steps t with their received
     /// observation o_t and delays; x_t = (o_t, a_{t−K}, …, a_{t−1}).
-    Random { buffer_len: usize },
+    Random {
+        /// K, the number of sent actions a view keeps (the delay buffer's length).
+        buffer_len: usize,
+    },
 }
 
 impl ViewLayout {
@@ -126,7 +137,9 @@ impl ViewLayout {
 /// drawn when a row is stored (at least one bit set).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BootstrapMasks {
+    /// Ensemble members, one mask bit each (1 to 64).
     pub members: usize,
+    /// The probability that a member's bit is set (each member trains on a row with probability p).
     pub p: f64,
 }
 
@@ -139,6 +152,7 @@ pub struct Columns {
     pub state: bool,
     /// AD-RL's auxiliary views x^τ_d and x^τ_{d+m} with this shorter delay Δτ.
     pub aux_view: Option<usize>,
+    /// SUNRISE's per-member bootstrap masks, stored with every row (`Batch::masks`).
     pub bootstrap: Option<BootstrapMasks>,
     /// DC/AC's sub-trajectories of K consecutive rows (`Replay::sample_windows`): a row can
     /// start a sample once K rows follow it in its episode (or the episode has ended).
@@ -161,7 +175,10 @@ pub struct Columns {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Priority {
     /// p = |δ| + eps
-    Proportional { eps: f64 },
+    Proportional {
+        /// Added to |δ| so that no row's priority is 0 (default 1e-6).
+        eps: f64,
+    },
     /// p = 1 / rank(|δ|)
     RankBased,
 }
@@ -173,15 +190,20 @@ pub struct ReplayConfig {
     pub capacity: usize,
     /// Size of a row's state (the true state, or the observation under random delays).
     pub state_dim: usize,
+    /// How actions are stored and written into views.
     pub action: ActionCoding,
+    /// How views are rebuilt from rows (constant or random delays).
     pub layout: ViewLayout,
+    /// The n of n-step returns (≥ 1): a sample sums up to n consecutive rewards.
     pub n_step: usize,
     /// Draw each sample's length m uniformly from 1..=n instead of m = n (DFBT-SAC's
     /// multi-step bootstrapping, algorithms.md §14: every start stores windows of lengths
     /// 1..n, which uniform sampling over (start, length) is).
     #[serde(default)]
     pub n_step_uniform: bool,
+    /// The discount γ of the n-step returns and of the bootstrap discount γ^m.
     pub gamma: f64,
+    /// The columns a batch carries (declared by the learner).
     pub columns: Columns,
     /// Prioritised sampling: α and the priority rule (None: uniform).
     pub prioritized: Option<(f64, Priority)>,
@@ -192,22 +214,29 @@ pub struct ReplayConfig {
 /// One row as stored.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row<'a> {
+    /// The state s_k the action met (under random delays: the observation the agent received).
     pub state: &'a [f32],
     /// As `ActionCoding::store` gives it.
     pub action: &'a [f32],
+    /// The reward of the (state, action) pair, as the loop stores it (scaled, possibly noised).
     pub reward: f32,
+    /// The state s_{k+1} after the step.
     pub next_state: &'a [f32],
     /// A true terminal: no bootstrap through it.
     pub terminated: bool,
+    /// The episode ended after this step by a time limit (or the recording's end): it bootstraps,
+    /// unless the loop stores truncations as terminal.
     pub truncated: bool,
     /// May this row start a sample (false for start and warm-up steps)?
     pub sampleable: bool,
     /// Random layout: the (α, κ, β) of this step's view and of the next one.
     pub delays: [u16; 3],
+    /// Random layout: the (α, κ, β) of the next step's view.
     pub next_delays: [u16; 3],
     /// With `Columns::features`: the features of this row's decision and of the next one
     /// (empty otherwise).
     pub features: &'a [f32],
+    /// With `Columns::features`: the features of the next decision.
     pub next_features: &'a [f32],
 }
 
@@ -226,19 +255,27 @@ pub struct Batch {
     pub discounts: Tensor,
     /// Prioritised replay's importance weights `[B, 1]`.
     pub weights: Option<Tensor>,
+    /// `Columns::view`: the augmented views x_d, `[B, view_len]`.
     pub view: Option<Tensor>,
+    /// `Columns::view`: the views x_{d+m} bootstrapped from, `[B, view_len]`.
     pub next_view: Option<Tensor>,
+    /// `Columns::state`: the true states s_d, `[B, |S|]`.
     pub state: Option<Tensor>,
+    /// `Columns::state`: the true states s_{d+m}, `[B, |S|]`.
     pub next_state: Option<Tensor>,
+    /// `Columns::aux_view`: AD-RL's auxiliary views x^τ_d, `[B, aux view len]`.
     pub aux_view: Option<Tensor>,
+    /// `Columns::aux_view`: the auxiliary views x^τ_{d+m}.
     pub next_aux_view: Option<Tensor>,
     /// Random layout: (α, κ, β) of x and of the next view.
     pub delays: Option<Vec<[u16; 3]>>,
+    /// Random layout: (α, κ, β) of the view bootstrapped from.
     pub next_delays: Option<Vec<[u16; 3]>>,
     /// Bootstrap masks `[B, members]` of 0/1.
     pub masks: Option<Tensor>,
     /// `Columns::features`: f_d and f_{d+m} `[B, width]`.
     pub features: Option<Tensor>,
+    /// `Columns::features`: the next decision's features f_{d+m}, `[B, width]`.
     pub next_features: Option<Tensor>,
     /// `Columns::unseen_states`: `[B, Δ, |S|]`, zeros past each sample's count.
     pub unseen_states: Option<Tensor>,
@@ -248,6 +285,11 @@ pub struct Batch {
 
 macro_rules! column {
     ($name:ident, $what:literal) => {
+        #[doc = concat!(
+            "The batch's ",
+            $what,
+            " (the field of the same name); panics if the learner did not declare that column."
+        )]
         #[track_caller]
         pub fn $name(&self) -> &Tensor {
             self.$name.as_ref().unwrap_or_else(|| {
@@ -271,9 +313,11 @@ impl Batch {
     column!(features, "features column");
     column!(next_features, "next features column");
     column!(unseen_states, "unseen-states column");
+    /// The number of samples B.
     pub fn len(&self) -> usize {
         self.slots.len()
     }
+    /// True for a batch of no samples.
     pub fn is_empty(&self) -> bool {
         self.slots.is_empty()
     }
@@ -290,11 +334,17 @@ impl Batch {
 /// One stored row as a true transition (`Replay::export_rows`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExportedRow<'a> {
+    /// The state s_k the action met.
     pub state: &'a [f32],
+    /// The action as stored (a discrete action as its index).
     pub action: &'a [f32],
+    /// The reward of the (state, action) pair, as it was stored.
     pub reward: f32,
+    /// The state s_{k+1} after the step.
     pub next_state: &'a [f32],
+    /// A true terminal after this step.
     pub terminated: bool,
+    /// A time-limit truncation after this step.
     pub truncated: bool,
     /// The first row of its episode (or the oldest row kept).
     pub start: bool,
@@ -304,6 +354,7 @@ pub struct ExportedRow<'a> {
 /// received after them; past a window's end its last view (and zero rewards) repeat.
 #[derive(Clone, Debug)]
 pub struct Windows {
+    /// Buffer slots of the windows' first rows.
     pub slots: Vec<usize>,
     /// K + 1 tensors `[B, view]`: x_i of every sample.
     pub views: Vec<Tensor>,
@@ -383,6 +434,10 @@ pub struct Replay {
 }
 
 impl Replay {
+    /// An empty buffer with room for `cfg.capacity` rows, all arrays allocated up front.
+    ///
+    /// Panics if the capacity or `n_step` is 0, with more than 64 bootstrap members, or with the
+    /// unseen-states column on anything but a constant observation delay without action delay.
     #[track_caller]
     pub fn new(cfg: ReplayConfig) -> Self {
         assert!(cfg.capacity > 0, "Replay: capacity must be > 0");
@@ -437,6 +492,7 @@ impl Replay {
         }
     }
 
+    /// The configuration the buffer was built with.
     pub fn config(&self) -> &ReplayConfig {
         &self.cfg
     }
@@ -444,9 +500,11 @@ impl Replay {
     pub fn len(&self) -> usize {
         self.len
     }
+    /// True if no row is stored.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+    /// The most rows the buffer keeps (`ReplayConfig::capacity`).
     pub fn capacity(&self) -> usize {
         self.cfg.capacity
     }

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+/// A binary tree of sums over a power-of-two number of non-negative leaves: the
+/// proportional sampler of prioritized replay (leaf i is drawn with probability value(i) / total).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SumTree {
     leaves: usize,
@@ -18,6 +20,9 @@ impl SumTree {
             nodes: vec![0.0; 2 * leaves],
         }
     }
+    /// Sets leaf `i` to `value` and updates its ancestors' sums; O(log N).
+    ///
+    /// Panics if `value` is negative, NaN or infinite, or if `i` is beyond the leaves.
     #[track_caller]
     pub fn set(&mut self, i: usize, value: f64) {
         assert!(
@@ -31,9 +36,11 @@ impl SumTree {
             self.nodes[k] = self.nodes[2 * k] + self.nodes[2 * k + 1];
         }
     }
+    /// The value of leaf `i` (0 if never set).
     pub fn get(&self, i: usize) -> f64 {
         self.nodes[i + self.leaves]
     }
+    /// The sum of all leaves, O(1).
     pub fn total(&self) -> f64 {
         self.nodes[1]
     }
@@ -55,6 +62,8 @@ impl SumTree {
     }
 }
 
+/// A binary tree of minima over a power-of-two number of leaves: the smallest priority
+/// of prioritized replay (for the largest importance weight). Unset leaves are +inf.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct MinTree {
     leaves: usize,
@@ -70,6 +79,7 @@ impl MinTree {
             nodes: vec![f64::INFINITY; 2 * leaves],
         }
     }
+    /// Sets leaf `i` to `value` (+inf empties it) and updates its ancestors' minima; O(log N).
     pub fn set(&mut self, i: usize, value: f64) {
         let mut k = i + self.leaves;
         self.nodes[k] = value;
@@ -78,6 +88,7 @@ impl MinTree {
             self.nodes[k] = self.nodes[2 * k].min(self.nodes[2 * k + 1]);
         }
     }
+    /// The smallest leaf, +inf if all are empty; O(1).
     pub fn min(&self) -> f64 {
         self.nodes[1]
     }
