@@ -104,6 +104,7 @@ impl Section {
 /// Named arrays plus a JSON `meta` value, written and read as one file.
 #[derive(Default)]
 pub struct Archive {
+    /// Free-form JSON metadata written in the header (configs, counters, shapes).
     pub meta: Value,
     sections: Vec<(String, Section)>,
     /// The file it was read from (for messages).
@@ -120,28 +121,34 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Archive {
+    /// An archive with metadata `meta` and no sections yet.
     pub fn new(meta: Value) -> Self {
         Archive {
             meta,
             ..Default::default()
         }
     }
+    /// Appends the f32 section `name` (sections keep the order they were put in).
     pub fn put_f32(&mut self, name: &str, values: &[f32]) {
         self.sections
             .push((name.into(), Section::F32(values.to_vec())));
     }
+    /// Appends the f64 section `name`.
     pub fn put_f64(&mut self, name: &str, values: &[f64]) {
         self.sections
             .push((name.into(), Section::F64(values.to_vec())));
     }
+    /// Appends the u8 section `name`.
     pub fn put_u8(&mut self, name: &str, values: &[u8]) {
         self.sections
             .push((name.into(), Section::U8(values.to_vec())));
     }
+    /// Appends the u16 section `name`.
     pub fn put_u16(&mut self, name: &str, values: &[u16]) {
         self.sections
             .push((name.into(), Section::U16(values.to_vec())));
     }
+    /// Appends the u64 section `name`.
     pub fn put_u64(&mut self, name: &str, values: &[u64]) {
         self.sections
             .push((name.into(), Section::U64(values.to_vec())));
@@ -174,24 +181,28 @@ impl Archive {
             other => Err(self.wrong_type(name, other.dtype(), "f32")),
         }
     }
+    /// The f64 section `name`, which must hold exactly `len` values; removes it from the archive.
     pub fn take_f64(&mut self, name: &str, len: usize) -> Result<Vec<f64>, RlError> {
         match self.take(name, len)? {
             Section::F64(v) => Ok(v),
             other => Err(self.wrong_type(name, other.dtype(), "f64")),
         }
     }
+    /// The u8 section `name`, which must hold exactly `len` values; removes it from the archive.
     pub fn take_u8(&mut self, name: &str, len: usize) -> Result<Vec<u8>, RlError> {
         match self.take(name, len)? {
             Section::U8(v) => Ok(v),
             other => Err(self.wrong_type(name, other.dtype(), "u8")),
         }
     }
+    /// The u16 section `name`, which must hold exactly `len` values; removes it from the archive.
     pub fn take_u16(&mut self, name: &str, len: usize) -> Result<Vec<u16>, RlError> {
         match self.take(name, len)? {
             Section::U16(v) => Ok(v),
             other => Err(self.wrong_type(name, other.dtype(), "u16")),
         }
     }
+    /// The u64 section `name`, which must hold exactly `len` values; removes it from the archive.
     pub fn take_u64(&mut self, name: &str, len: usize) -> Result<Vec<u64>, RlError> {
         match self.take(name, len)? {
             Section::U64(v) => Ok(v),
@@ -211,6 +222,8 @@ impl Archive {
             .map_err(|e| self.corrupt(format!("header field `{key}`: {e}")))
     }
 
+    /// The archive as file bytes: magic, header length, JSON header, sections, FNV-1a hash
+    /// (the layout of the module docs).
     pub fn to_bytes(&self) -> Vec<u8> {
         let header = Header {
             meta: self.meta.clone(),
@@ -237,6 +250,8 @@ impl Archive {
         out
     }
 
+    /// Parses bytes written by [`Archive::to_bytes`], checking the magic, the hash, the header
+    /// and every section's extent; `path` names the file in errors ([`RlError::Checkpoint`]).
     pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, RlError> {
         let err = |m: &str| RlError::Checkpoint {
             path: path.into(),
@@ -285,9 +300,11 @@ impl Archive {
         })
     }
 
+    /// Writes the archive to `path` atomically (a temporary file renamed over it).
     pub fn save(&self, path: &Path) -> Result<(), RlError> {
         nn::serialize::write_atomic(path, &self.to_bytes()).map_err(RlError::from)
     }
+    /// Reads and checks an archive written by [`Archive::save`].
     pub fn load(path: &Path) -> Result<Self, RlError> {
         let bytes = fs::read(path).map_err(|e| RlError::io(path, e))?;
         Archive::from_bytes(&bytes, &path.display().to_string())
@@ -298,6 +315,7 @@ impl Archive {
 pub fn save_json<S: Serialize>(value: &S, path: &Path) -> Result<(), RlError> {
     nn::serialize::save_json(value, path).map_err(RlError::from)
 }
+/// Reads a JSON file into `D` (serde errors and IO errors as `RlError`, naming the file).
 pub fn load_json<D: for<'de> Deserialize<'de>>(path: &Path) -> Result<D, RlError> {
     nn::serialize::load_json(path).map_err(RlError::from)
 }

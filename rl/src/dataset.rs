@@ -7,11 +7,11 @@
 //! |---|---|---|---|
 //! | `observations` | F32 | [N, \|S\|] | s_i |
 //! | `actions` | F32 | [N, \|A\|] | a_i (a discrete action as its index) |
-//! | `rewards` | F32 | [N] | r_i = r(s_i, a_i) |
+//! | `rewards` | F32 | \[N\] | r_i = r(s_i, a_i) |
 //! | `next_observations` | F32 | [N, \|S\|] | s_{i+1} |
-//! | `terminals` | U8 | [N] | a true termination after a_i: no bootstrap |
-//! | `timeouts` | U8 | [N] | the time limit (or the recording's end) after a_i: a truncation |
-//! | `episode_starts` | U8 | [N] | s_i is an episode's first state |
+//! | `terminals` | U8 | \[N\] | a true termination after a_i: no bootstrap |
+//! | `timeouts` | U8 | \[N\] | the time limit (or the recording's end) after a_i: a truncation |
+//! | `episode_starts` | U8 | \[N\] | s_i is an episode's first state |
 //!
 //! and string metadata: `format = delayrl-dataset`, `version`, `env` (the env spec),
 //! `kind` (random, medium, …), `source` (how it was collected: the run folder and its seed),
@@ -34,7 +34,9 @@ use serde::Serialize;
 
 use crate::RlError;
 
+/// The `format` metadata value that marks a delayrl dataset file.
 pub const DATASET_FORMAT: &str = "delayrl-dataset";
+/// The file-format version this build writes and reads (loading rejects any other).
 pub const DATASET_VERSION: &str = "1";
 
 /// The arrays, in checksum order.
@@ -57,6 +59,8 @@ pub struct DatasetInfo {
     pub kind: String,
     /// How it was collected (the policy's run folder and seed, or the D4RL file).
     pub source: String,
+    /// The seed `dataset make` was given (a recording's episodes reset with
+    /// `episode_seed(seed, i)`).
     pub seed: u64,
     /// Mean return of the uniform random policy on `env` (normalised scores' 0).
     pub random_return: Option<f64>,
@@ -67,15 +71,25 @@ pub struct DatasetInfo {
 /// N transitions, struct-of-arrays (see the module docs).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Dataset {
+    /// |S|, values per observation.
     pub obs_dim: usize,
+    /// Values per stored action (1 for a discrete action, stored as its index).
     pub act_dim: usize,
+    /// `[N, obs_dim]` row-major: s_i.
     pub observations: Vec<f32>,
+    /// `[N, act_dim]` row-major: a_i.
     pub actions: Vec<f32>,
+    /// `[N]`: r_i = r(s_i, a_i).
     pub rewards: Vec<f32>,
+    /// `[N, obs_dim]` row-major: s_{i+1}.
     pub next_observations: Vec<f32>,
+    /// `[N]`: a true termination after a_i (no bootstrap).
     pub terminals: Vec<bool>,
+    /// `[N]`: a time limit (or the recording's end) after a_i: a truncation.
     pub timeouts: Vec<bool>,
+    /// `[N]`: s_i is an episode's first state.
     pub episode_starts: Vec<bool>,
+    /// The string metadata recorded with the arrays.
     pub info: DatasetInfo,
 }
 
@@ -110,16 +124,22 @@ pub fn crc32(mut crc: u32, bytes: &[u8]) -> u32 {
 /// Per-episode return statistics of a dataset.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ReturnSummary {
+    /// Episodes, as split by `episode_starts` (the last may be cut by the recording).
     pub episodes: usize,
-    /// Episodes that end in a terminal or a timeout (the last may be cut by the recording).
+    /// The mean undiscounted episode return.
     pub mean: f64,
+    /// The population standard deviation of the episode returns.
     pub std: f64,
+    /// The smallest episode return (+inf for an empty dataset).
     pub min: f64,
+    /// The largest episode return (−inf for an empty dataset).
     pub max: f64,
+    /// Transitions per episode, on average.
     pub mean_length: f64,
 }
 
 impl Dataset {
+    /// An empty dataset for observations of `obs_dim` and stored actions of `act_dim` values.
     pub fn new(obs_dim: usize, act_dim: usize, info: DatasetInfo) -> Self {
         Dataset {
             obs_dim,
@@ -128,9 +148,11 @@ impl Dataset {
             ..Dataset::default()
         }
     }
+    /// N, the number of transitions.
     pub fn len(&self) -> usize {
         self.rewards.len()
     }
+    /// True if it holds no transition.
     pub fn is_empty(&self) -> bool {
         self.rewards.is_empty()
     }
@@ -155,12 +177,15 @@ impl Dataset {
         self.timeouts.push(timeout);
         self.episode_starts.push(start);
     }
+    /// s_i, the observation of transition `i` (`obs_dim` values).
     pub fn observation(&self, i: usize) -> &[f32] {
         &self.observations[i * self.obs_dim..(i + 1) * self.obs_dim]
     }
+    /// s_{i+1}, the next observation of transition `i`.
     pub fn next_observation(&self, i: usize) -> &[f32] {
         &self.next_observations[i * self.obs_dim..(i + 1) * self.obs_dim]
     }
+    /// a_i, the stored action of transition `i` (`act_dim` values).
     pub fn action(&self, i: usize) -> &[f32] {
         &self.actions[i * self.act_dim..(i + 1) * self.act_dim]
     }
@@ -614,16 +639,22 @@ pub fn from_replay(replay: &crate::replay::Replay, info: DatasetInfo) -> Dataset
 /// D4RL's dataset kinds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
+    /// Transitions of the uniform random policy.
     Random,
+    /// A partially trained policy acting with its own exploration noise.
     Medium,
+    /// The whole replay buffer of the run the medium policy comes from.
     MediumReplay,
+    /// A fully trained policy acting with its own exploration noise.
     Expert,
+    /// A medium and an expert dataset concatenated (D4RL's 50/50 mix).
     MediumExpert,
     /// Any files concatenated (DFBT trains its belief on random + medium + expert).
     Mixed,
 }
 
 impl Kind {
+    /// The name used on the command line and in the `kind` metadata (`medium-replay`, ...).
     pub fn name(self) -> &'static str {
         match self {
             Kind::Random => "random",
@@ -639,6 +670,7 @@ impl Kind {
 /// What `delayrl dataset make` was asked for.
 #[derive(Clone, Debug)]
 pub struct MakeArgs {
+    /// Which dataset to record.
     pub kind: Kind,
     /// The env (required for random; defaults to the run's env otherwise).
     pub env: Option<String>,
@@ -650,7 +682,10 @@ pub struct MakeArgs {
     pub expert_run: Option<std::path::PathBuf>,
     /// medium-expert: the medium and the expert dataset files.
     pub from: Vec<std::path::PathBuf>,
+    /// Transitions to record (≥ 1; ignored by medium-replay, medium-expert and mixed).
     pub steps: usize,
+    /// The collection's seed: episodes reset with `episode_seed(seed, i)`, and the random
+    /// policy's return is measured with it.
     pub seed: u64,
 }
 
