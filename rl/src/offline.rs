@@ -53,6 +53,8 @@ pub struct OfflineConfig {
     pub eval_every: u64,
     /// ... on this many episodes of the delayed env (§0.3: 10).
     pub eval_episodes: usize,
+    /// The run's seed (default 1): it draws the data subset, the views' start actions and
+    /// staleness, the sampling stream and the evaluation episodes.
     pub seed: u64,
     /// Keep this fraction of the dataset's episodes, a seeded random subset (DT-CORL's
     /// data-availability ablation, Table 4: 0.25, 0.5, 0.75, 1).
@@ -63,6 +65,7 @@ pub struct OfflineConfig {
     /// Inputs are states normalised by the dataset's per-dimension mean and std (CORL's
     /// `normalize`); the normaliser travels with the learner's checkpoint.
     pub normalize_states: bool,
+    /// The n of n-step returns over the dataset's consecutive transitions (default 1; in 1..=1000).
     pub n_step: usize,
 }
 
@@ -107,6 +110,7 @@ impl crate::registry::Validate for OfflineConfig {
 /// The dataset as an offline run uses it: loaded and checked (`Dataset::load`), fitted to
 /// the env, cut to `data_fraction` of its episodes, with its rewards scaled.
 pub struct OfflineData {
+    /// The dataset after fitting, subsetting and reward scaling (what the replay is built from).
     pub data: Dataset,
     /// The file's checksum (a resume checks it).
     pub checksum: u32,
@@ -114,10 +118,17 @@ pub struct OfflineData {
     pub reward_scale: f64,
     /// Per-dimension mean and std of its states (identity without `normalize_states`).
     pub state_mean: Vec<f32>,
+    /// Per-dimension std of its states (ones without `normalize_states`).
     pub state_std: Vec<f32>,
 }
 
 impl OfflineData {
+    /// Loads `cfg.dataset`, checks it against `spec`'s (delay-free) observation and action
+    /// sizes, keeps `data_fraction` of its episodes and applies `normalize_reward` and
+    /// `normalize_states`.
+    ///
+    /// Errors if no dataset is named or the file is missing or invalid, if the env's actions are
+    /// discrete, if the sizes differ, or if `normalize_reward` finds all episode returns equal.
     pub fn load(cfg: &OfflineConfig, spec: &EnvSpec) -> Result<Arc<OfflineData>, RlError> {
         if cfg.dataset.is_empty() {
             return Err(RlError::config(
@@ -413,15 +424,24 @@ struct OfflineFile {
 
 /// One offline run: the data as a replay, the learner and the loop state.
 pub struct OfflineTrainer<A: OffPolicyLearner> {
+    /// The env spec evaluations run on (the deployment delay included).
     pub spec: EnvSpec,
+    /// The loop's settings, as validated by [`OfflineTrainer::new`].
     pub cfg: OfflineConfig,
+    /// The learner being trained.
     pub agent: A,
+    /// The dataset, shared (an `Arc`) with the learner built from it (its state normaliser,
+    /// DT-CORL's belief training).
     pub data: Arc<OfflineData>,
     replay: Replay,
     state: OfflineState,
 }
 
 impl<A: OffPolicyLearner> OfflineTrainer<A> {
+    /// A fresh run at gradient step 0: the dataset loaded into a replay with the deployment's
+    /// view layout and the learner's columns (features computed once here).
+    ///
+    /// Errors on an invalid `cfg`, or if no transition of the data can start a sample.
     pub fn new(
         spec: &EnvSpec,
         mut agent: A,
@@ -451,6 +471,7 @@ impl<A: OffPolicyLearner> OfflineTrainer<A> {
         })
     }
 
+    /// The replay buffer holding the dataset.
     pub fn replay(&self) -> &Replay {
         &self.replay
     }

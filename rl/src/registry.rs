@@ -21,8 +21,11 @@ use crate::trainer::{OffPolicyConfig, OffPolicyLearnerBox, Trainer, agent_dims};
 /// Which action spaces an algorithm takes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Actions {
+    /// Discrete action spaces only.
     Discrete,
+    /// Box (continuous) action spaces only.
     Continuous,
+    /// Either kind of action space.
     Any,
 }
 
@@ -40,6 +43,7 @@ pub enum DelayKind {
 }
 
 impl DelayKind {
+    /// The delay kind of `spec`.
     pub fn of(spec: &EnvSpec) -> DelayKind {
         if spec.random_delay.is_some() {
             DelayKind::Monotone
@@ -51,6 +55,7 @@ impl DelayKind {
             DelayKind::Undelayed
         }
     }
+    /// The name `delayrl list` shows (`undelayed`, `constant`, `iid`, `monotone`).
     pub fn name(self) -> &'static str {
         match self {
             DelayKind::Undelayed => "undelayed",
@@ -83,11 +88,15 @@ pub type BuildFn = fn(&EnvSpec, &Table, &Table) -> Result<Box<dyn Learner>, RlEr
 
 /// A registered algorithm.
 pub struct Algorithm {
+    /// The name `--algo` and config files use (e.g. `dqn`, `ad-sac`).
     pub name: &'static str,
     /// The paper it implements (authors, year, title) and the spec section.
     pub paper: &'static str,
+    /// One line for `delayrl list`.
     pub summary: &'static str,
+    /// The action spaces it accepts.
     pub actions: Actions,
+    /// The delay kinds it accepts.
     pub delays: &'static [DelayKind],
     /// Envs it is restricted to (empty: any env of the right action space).
     pub envs: &'static [&'static str],
@@ -230,6 +239,8 @@ pub fn table_of<T: Serialize>(value: &T) -> Table {
 
 /// A config that can check its values.
 pub trait Validate {
+    /// Every value in range, or an [`RlError::Config`] naming the first that is not by its
+    /// config key.
     fn validate(&self) -> Result<(), RlError>;
 }
 

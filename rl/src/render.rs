@@ -16,12 +16,15 @@ use crate::run::{RunConfig, saved_config};
 
 /// Who acts during the rendered episode.
 pub enum RenderPolicy {
+    /// The env's zero (no-op) action every step; an error for envs without one.
     Zero,
+    /// Uniform random actions.
     Random,
     /// A trained agent acting deterministically.
     Agent(Box<dyn Learner>),
 }
 
+/// How `delayrl render` draws an episode.
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
     /// Episode reset seed.
@@ -37,10 +40,15 @@ pub struct RenderOptions {
 /// What was drawn.
 #[derive(Clone, Debug)]
 pub struct Rendered {
+    /// The SVG document.
     pub svg: String,
+    /// The (undelayed) env's name.
     pub env: String,
+    /// Agent steps taken in the episode.
     pub steps: usize,
+    /// The undiscounted return of the drawn episode.
     pub episode_return: f64,
+    /// Did the episode end in a true termination (not a time limit or `max_steps`)?
     pub terminated: bool,
     /// How far the drawing's centre moved (m).
     pub distance: f64,

@@ -24,6 +24,7 @@ use crate::registry::{Algorithm, algorithm, preset_text};
 /// Everything that defines a run. `config.toml` in a run folder is this, resolved.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunConfig {
+    /// The algorithm's registry name (`--algo`, e.g. `sac`).
     pub algo: String,
     /// Env spec, `name:key=value,…`, delay options included.
     pub env: String,
@@ -114,6 +115,7 @@ impl RunConfig {
     pub fn set_trainer(&mut self, key: &str, value: impl Into<Value>) {
         self.trainer.insert(key.into(), value.into());
     }
+    /// Sets `[agent].key` (checked only by the next `resolve`).
     pub fn set_agent(&mut self, key: &str, value: impl Into<Value>) {
         self.agent.insert(key.into(), value.into());
     }
@@ -123,15 +125,19 @@ impl RunConfig {
             .and_then(Value::as_integer)
             .unwrap_or(0) as u64
     }
+    /// `[trainer].total_steps`, the run's length (0 if unset).
     pub fn total_steps(&self) -> u64 {
         self.trainer_u64("total_steps")
     }
+    /// `[trainer].seed`, the training seed (0 if unset).
     pub fn seed(&self) -> u64 {
         self.trainer_u64("seed")
     }
+    /// Sets `[trainer].total_steps`.
     pub fn set_total_steps(&mut self, steps: u64) {
         self.set_trainer("total_steps", steps as i64);
     }
+    /// Sets `[trainer].seed`.
     pub fn set_seed(&mut self, seed: u64) {
         self.set_trainer("seed", seed as i64);
     }
@@ -289,12 +295,19 @@ fn merge(base: &mut Table, over: &Table) {
 /// What a finished run reports (`summary.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
+    /// The algorithm's registry name.
     pub algo: String,
+    /// The env spec, delay options included.
     pub env: String,
+    /// The configured observation delay Δo (0 without one; action and random delays are not counted).
     pub delay: usize,
+    /// The training seed.
     pub seed: u64,
+    /// Agent steps (online) or gradient steps (offline) trained.
     pub steps: u64,
+    /// Training episodes completed (0 for offline runs).
     pub episodes: u64,
+    /// The mean return of the final evaluation (at `total_steps`).
     pub final_eval_mean: f64,
     /// The optimal expected return, where the env computes one (LQR) and the run has no
     /// delay, for comparison with `final_eval_mean`.
@@ -304,18 +317,30 @@ pub struct Summary {
     /// records the random and expert returns (§0.3).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub final_normalised_score: Option<f64>,
+    /// The median return of the final evaluation.
     pub final_eval_median: f64,
+    /// The population standard deviation of the final evaluation's returns.
     pub final_eval_std: f64,
+    /// The smallest return of the final evaluation.
     pub final_eval_min: f64,
+    /// The largest return of the final evaluation.
     pub final_eval_max: f64,
+    /// The highest evaluation mean of the run (the earliest on ties).
     pub best_eval_mean: f64,
+    /// The step at which `best_eval_mean` was measured.
     pub best_eval_step: u64,
+    /// The number of evaluations run.
     pub evaluations: usize,
+    /// Training wall-clock time in seconds, summed over the sessions of a resumed run.
     pub wall_seconds: f64,
+    /// `steps` / `wall_seconds`.
     pub steps_per_second: f64,
-    /// The delay layer's start policy and the firewall mode the numbers come from.
+    /// The delay layer's start policy the numbers come from (`random`, `noop`, `masked`, or
+    /// the random-delay layer's no-op starts).
     pub start: String,
+    /// The firewall mode the numbers come from: `on`, or the privileged protocol of training.
     pub firewall: String,
+    /// The delayrl version (`CARGO_PKG_VERSION`) that wrote the summary.
     pub delayrl_version: String,
 }
 
