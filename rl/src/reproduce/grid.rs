@@ -49,7 +49,9 @@ pub enum Job {
 /// `delayrl dataset make` as a cell: the run folders and dataset files it reads are cells.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DatasetJob {
+    /// The dataset kind to record.
     pub kind: crate::dataset::Kind,
+    /// The env spec (random datasets; the run cell's env otherwise).
     pub env: Option<String>,
     /// The cell whose run acts (medium, expert) or whose replay is exported.
     pub run: Option<String>,
@@ -57,21 +59,27 @@ pub struct DatasetJob {
     pub expert_run: Option<String>,
     /// The dataset cells concatenated (medium-expert, mixed).
     pub from: Vec<String>,
+    /// Transitions to record.
     pub steps: usize,
+    /// The recording's seed.
     pub seed: u64,
 }
 
 /// `delayrl belief train` as a cell, on dataset cell `dataset`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BeliefJob {
+    /// The id of the dataset cell it trains on.
     pub dataset: String,
+    /// The belief's model and training settings (`delayrl belief train`'s settings file).
     pub file: crate::belief::BeliefFile,
 }
 
 /// The file a dataset cell writes.
 pub const DATASET_FILE: &str = "dataset.safetensors";
-/// The files a belief cell writes: the model, then its held-out errors.
+/// The belief model a belief cell writes first.
 pub const BELIEF_FILE: &str = "belief.safetensors";
+/// The held-out forecast errors a belief cell writes last (its presence marks the cell
+/// finished).
 pub const FORECAST_FILE: &str = "forecast.json";
 
 /// One run of a grid.
@@ -79,6 +87,7 @@ pub const FORECAST_FILE: &str = "forecast.json";
 pub struct Cell {
     /// Stable and file-system safe, e.g. `a-dqn_acrobot_d25_deterministic_s3`.
     pub id: String,
+    /// What the cell runs: a training run, a dataset or a belief.
     pub job: Job,
     /// What the table groups by (method, task, delay, setting, seed).
     pub labels: BTreeMap<String, String>,
@@ -134,6 +143,8 @@ impl Cell {
             Job::Belief(_) => 0,
         }
     }
+    /// A cell of any job, its id the labels' values joined by `_` (each made file-system safe)
+    /// and its phase 0 until [`assign_phases`] sets it.
     pub fn of(job: Job, labels: &[(&str, String)]) -> Self {
         let labels: BTreeMap<String, String> = labels
             .iter()
@@ -163,6 +174,7 @@ impl Cell {
             phase: 0,
         }
     }
+    /// The cell's label `key` ("" if it has none).
     pub fn label(&self, key: &str) -> &str {
         self.labels.get(key).map_or("", |s| s.as_str())
     }
@@ -180,16 +192,22 @@ pub struct GridOptions {
 /// What a finished cell left in its folder.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CellOutcome {
+    /// The cell's id.
     pub id: String,
+    /// The cell's labels (method, task, delay, setting, seed).
     pub labels: BTreeMap<String, String>,
+    /// The run's `summary.json`.
     pub summary: Summary,
+    /// Every evaluation of the run, in step order (from its metrics).
     pub evals: Vec<Evaluation>,
 }
 
 impl CellOutcome {
+    /// The cell's label `key` ("" if it has none).
     pub fn label(&self, key: &str) -> &str {
         self.labels.get(key).map_or("", |s| s.as_str())
     }
+    /// The run's training seed.
     pub fn seed(&self) -> u64 {
         self.summary.seed
     }
@@ -202,16 +220,22 @@ impl CellOutcome {
 /// `OUT/grid.json`: which reproduction, with which options and cells, a folder holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GridFile {
+    /// The reproduction's name.
     pub reproduction: String,
+    /// The options the grid was run with.
     pub options: GridOptions,
+    /// The ids of all the grid's cells, in order.
     pub cells: Vec<String>,
+    /// The delayrl version that wrote the file.
     pub delayrl_version: String,
 }
 
 /// A slice of a grid: cells whose index ≡ `index` (mod `count`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
+    /// i, the shard's index in 0..n.
     pub index: usize,
+    /// n, the number of shards.
     pub count: usize,
 }
 
@@ -231,6 +255,7 @@ impl Shard {
         }
         Ok(Shard { index, count })
     }
+    /// Does the shard hold the cell of index `k`?
     pub fn contains(&self, k: usize) -> bool {
         k % self.count == self.index
     }
@@ -430,8 +455,11 @@ pub fn check_out(out: &Path, file: &GridFile, force: bool) -> Result<(), RlError
 /// Which cells of a grid a run takes: those of a shard, one cell, those of a phase.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Selection<'a> {
+    /// Only the cells of this shard.
     pub shard: Option<Shard>,
+    /// Only the cell of this id.
     pub cell: Option<&'a str>,
+    /// Only the cells of this phase.
     pub phase: Option<u8>,
 }
 

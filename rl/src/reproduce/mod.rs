@@ -31,9 +31,14 @@ pub use table::ReproTable;
 
 /// A registered reproduction: its grid and its table.
 pub struct Reproduction {
+    /// The name `delayrl reproduce NAME` takes (e.g. `adrl-acrobot`).
     pub name: &'static str,
+    /// One line: the table, its methods and its grid.
     pub summary: &'static str,
+    /// The grid's cells for these options (seed count, `--quick`), in a stable order (the
+    /// index `--shard` counts).
     pub cells: fn(&GridOptions) -> Result<Vec<Cell>, RlError>,
+    /// The table built from the finished cells' outcomes.
     pub table: fn(&GridOptions, &[CellOutcome]) -> Result<ReproTable, RlError>,
 }
 
@@ -126,6 +131,8 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
     },
 ];
 
+/// The registered reproduction `name`; an [`RlError::Config`] listing the known names
+/// otherwise (`ib-thesis` and `belief-models` included, though they are not grids).
 pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
     REPRODUCTIONS
         .iter()
@@ -146,22 +153,32 @@ pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
 /// How a grid run is asked for.
 #[derive(Clone, Debug)]
 pub struct GridRun {
+    /// `--quick` and `--seeds`.
     pub options: GridOptions,
+    /// The grid's folder (`--out`): grid.json, the tables, and the cells under `cells/`.
     pub out: PathBuf,
+    /// Cells run in parallel (`--jobs`; 0 counts as 1).
     pub jobs: usize,
+    /// `--shard i/n`: only the cells of this shard.
     pub shard: Option<Shard>,
+    /// `--cell ID`: only this cell.
     pub cell: Option<String>,
     /// Only the cells of this phase.
     pub phase: Option<u8>,
+    /// `--force`: replace the folder's contents instead of checking that it holds this grid.
     pub force: bool,
+    /// How the cells report progress.
     pub progress: Progress,
 }
 
 /// What a grid run did: the table if every cell is there, and the wall seconds its cells
 /// ran here.
 pub struct GridResult {
+    /// The table and its files, written only when every cell ran (no shard, cell or phase).
     pub table: Option<ReproTable>,
+    /// The wall-clock seconds the selected cells took here.
     pub wall_seconds: f64,
+    /// The number of cells selected (finished ones skipped within it).
     pub cells_run: usize,
 }
 
