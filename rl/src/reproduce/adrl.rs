@@ -73,6 +73,9 @@ const TOY_METHODS: &[(&str, &str, Option<usize>, bool)] = &[
     ("AD-QL(0), reference acting", "ad-ql", Some(0), true),
 ];
 
+/// The `adrl-toy` grid: A-QL, AD-QL(0), AD-QL(5) and AD-QL(0) with the reference code's
+/// privileged acting on the toy MDPs at Δ = 10, deterministic (100 episodes) and stochastic
+/// (1,000 episodes; 300 with `--quick`); 100 seeds (10 with `--quick`) unless `--seeds`.
 pub fn toy_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let mut cells = Vec::new();
     let stochastic_episodes = if opts.quick { 300 } else { 1_000 };
@@ -103,6 +106,8 @@ pub fn toy_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     Ok(cells)
 }
 
+/// The `adrl-toy` table: each method's greedy return averaged over all episodes and over
+/// the last 10 % of them, per setting, with its learning curves over episodes.
 pub fn toy_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let columns: Vec<String> = TOY_METHODS.iter().map(|m| m.0.to_string()).collect();
     let mut rows = Vec::new();
@@ -190,6 +195,9 @@ fn acrobot_settings(opts: &GridOptions) -> Vec<&'static str> {
     }
 }
 
+/// The `adrl-acrobot` grid: A-DQN and AD-DQN on Acrobot, Δ ∈ {5, 10, 25, 50}, deterministic
+/// and stochastic (random action with probability 0.1); 5 seeds unless `--seeds`. `--quick`:
+/// 2 seeds, Δ 10 and 25, deterministic only, 100,000 steps.
 pub fn acrobot_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let steps = if opts.quick { Some(100_000) } else { None };
     let mut cells = Vec::new();
@@ -220,6 +228,8 @@ pub fn acrobot_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     Ok(cells)
 }
 
+/// The `adrl-acrobot` table: final evaluation returns per setting and delay, with the
+/// learning curves.
 pub fn acrobot_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let mut rows = Vec::new();
     let mut curves = Vec::new();
@@ -334,10 +344,14 @@ static MUJOCO: WalkerGrid = WalkerGrid {
     beliefs: None,
 };
 
+/// The `adrl-mujoco` grid: A-SAC, DC/AC, DIDA, BPQL, AD-SAC × hopper, walker2d, halfcheetah ×
+/// Δ 5/25/50, plus the delay-free SAC runs (Ret_df, and DIDA's expert).
 pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     walkers::cells(&MUJOCO, opts)
 }
 
+/// The `adrl-mujoco` table: scores normalised by Ret_df and Ret_rand (algorithms.md §0.3)
+/// beside the AD-RL paper's.
 pub fn mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     walkers::table(&MUJOCO, opts, outs)
 }

@@ -67,6 +67,8 @@ fn single(value: f64) -> TableCell {
 
 const LQR_HORIZON: f64 = 300.0;
 
+/// The `ars-lqr` grid: ARS V1-t on the LQR, 3,000,000 samples and 5 seeds (1,000,000 and 2
+/// with `--quick`), seeds overridable by `--seeds`.
 pub fn lqr_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let steps = if opts.quick { 1_000_000 } else { 3_000_000 };
     let n = if opts.quick { 2 } else { 5 };
@@ -76,6 +78,8 @@ pub fn lqr_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
         .collect()
 }
 
+/// The `ars-lqr` table: the final evaluation against the Riccati optimum, its relative cost,
+/// and the samples until the evaluated return first comes within 5 % of the optimum.
 pub fn lqr_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let optimal = |o: &CellOutcome| o.summary.optimal_return.unwrap_or(f64::NAN);
     let per_seed = |f: &dyn Fn(&CellOutcome) -> f64| TableCell {
@@ -186,6 +190,8 @@ fn walker_envs(opts: &GridOptions) -> Vec<&'static str> {
         .collect()
 }
 
+/// The `ars-walkers` grid: ARS V1, V1-t, V2, V2-t on hopper, walker2d, halfcheetah,
+/// 2,000,000 samples and 3 seeds (100,000 and 1 with `--quick`).
 pub fn walkers_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let steps = if opts.quick { 100_000 } else { 2_000_000 };
     let n = if opts.quick { 1 } else { 3 };
@@ -206,6 +212,8 @@ pub fn walkers_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     Ok(cells)
 }
 
+/// The `ars-walkers` table: each version's maximum average reward over seeds beside the
+/// paper's Table 2 maximum.
 pub fn walkers_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let paper = paper_rows(include_str!(
         "../../data/paper-tables/ars_table2_max_reward.json"
@@ -311,6 +319,8 @@ pub fn walkers_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTa
 
 // ---- ars-seeds ----------------------------------------------------------------------------
 
+/// The `ars-seeds` grid: ARS V2-t on the hopper, 1,000,000 samples over 100 seeds (100,000
+/// and 10 with `--quick`).
 pub fn seeds_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let steps = if opts.quick { 100_000 } else { 1_000_000 };
     let n = if opts.quick { 10 } else { 100 };
@@ -320,6 +330,8 @@ pub fn seeds_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
         .collect()
 }
 
+/// The `ars-seeds` table: percentiles of the final evaluation over seeds and the median
+/// learning curve with 10–90 % and 25–75 % bands.
 pub fn seeds_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let mut finals: Vec<f64> = outs.iter().map(|o| o.summary.final_eval_mean).collect();
     finals.sort_by(f64::total_cmp);

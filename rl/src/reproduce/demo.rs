@@ -21,6 +21,8 @@ fn seeds(opts: &GridOptions) -> Vec<u64> {
     (1..=opts.seeds.unwrap_or(1) as u64).collect()
 }
 
+/// The `delayed-pendulum` grid: delay-free SAC and A-SAC, BPQL, AD-SAC at Δ = 10 on
+/// Pendulum, 30,000 steps (15,000 with `--quick`), one seed unless `--seeds`.
 pub fn cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let mut cells = Vec::new();
     for &(name, algo, delay) in ARMS {
@@ -46,6 +48,8 @@ pub fn cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     Ok(cells)
 }
 
+/// The `delayed-pendulum` table: each arm's final and best evaluation, with the learning
+/// curves.
 pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let of = |name: &str| -> Vec<&CellOutcome> {
         outs.iter()

@@ -362,6 +362,9 @@ fn table2_datasets(opts: &GridOptions) -> Vec<&'static str> {
     }
 }
 
+/// The `dtcorl-mujoco` grid: per task the expert and medium SAC runs, the datasets, one
+/// belief per dataset, then IQL, CQL, Belief-IQL, Belief-CQL, DT-CORL × dataset × Δ 4/8/16
+/// × constant and U(1, k) × seed; phases assigned.
 pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let mut cells = Vec::new();
     let names = table2_datasets(opts);
@@ -392,6 +395,8 @@ pub fn mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     Ok(cells)
 }
 
+/// The `dtcorl-data` grid: the halfcheetah-medium pipeline, then DT-CORL, Belief-CQL and
+/// Aug-CQL at Δ = 8 on 25/50/75/100 % of the dataset's episodes (25 and 100 % with `--quick`).
 pub fn data_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let task = "halfcheetah";
     // --quick: 20 halfcheetah episodes, so that a quarter of them still splits into
@@ -473,6 +478,7 @@ fn belief_line(opts: &GridOptions) -> String {
     )
 }
 
+/// The `dtcorl-mujoco` table: D4RL normalised scores beside the paper's Table 2.
 pub fn mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let paper = paper_rows(include_str!(
         "../../data/paper-tables/dtcorl_d4rl_mujoco_normalized_table2.json"
@@ -578,6 +584,7 @@ pub fn mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTab
     })
 }
 
+/// The `dtcorl-data` table: normalised scores per data fraction beside the paper's Table 4.
 pub fn data_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let paper = paper_rows(include_str!(
         "../../data/paper-tables/dtcorl_data_availability_halfcheetah_medium_table4.json"

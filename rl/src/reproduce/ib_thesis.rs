@@ -26,7 +26,10 @@ use crate::trainer::PerConfig;
 /// The thesis's printed (mean, std, min, max) of a row, with the table it comes from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ThesisRow {
+    /// The thesis table the row is printed in (`4.3`, `4.4`, `4.9`, `4.10` or `4.21`).
     pub table: &'static str,
+    /// The printed mean, std, min and max of the per-episode reward sum over the training
+    /// episodes, divided by 100.
     pub stats: [f64; 4],
 }
 

@@ -88,6 +88,8 @@ fn cell(
     ))
 }
 
+/// The `sunrise-gym` grid: SAC and SUNRISE-SAC at 200k steps on hopper, walker2d and
+/// halfcheetah, each with true and with noisy rewards r + N(0, 1).
 pub fn gym_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     let mut cells = Vec::new();
     for noisy in [false, true] {
@@ -110,6 +112,8 @@ fn published(v: Option<&serde_json::Value>) -> Option<Published> {
     })
 }
 
+/// The `sunrise-gym` table: final returns beside the paper's Table 1 rows (its other tasks
+/// and methods marked not reproduced).
 pub fn gym_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let paper = paper_rows(include_str!(
         "../../data/paper-tables/sunrise_table1_gym_200k.json"

@@ -119,30 +119,45 @@ static DFBT_STOCHASTIC: WalkerGrid = WalkerGrid {
     beliefs: Some(DFBT_BELIEFS),
 };
 
+/// The `vdpo-mujoco` grid: the AD-RL methods and VDPO × hopper, walker2d, halfcheetah ×
+/// Δ 5/25/50, with the delay-free SAC runs that normalise them.
 pub fn vdpo_mujoco_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     walkers::cells(&VDPO_MUJOCO, opts)
 }
+/// The `vdpo-mujoco` table: normalised scores beside the VDPO slides' numbers.
 pub fn vdpo_mujoco_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     walkers::table(&VDPO_MUJOCO, opts, outs)
 }
+/// The `vdpo-steps` grid: the `vdpo-mujoco` methods at Δ = 5 with the delay-free SAC runs
+/// (Ret_df).
 pub fn vdpo_steps_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     walkers::cells(&VDPO_STEPS, opts)
 }
+/// The `vdpo-steps` table: environment steps until each method's evaluated return first
+/// reaches delay-free SAC's (Ret_df), in millions.
 pub fn vdpo_steps_table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     walkers::steps_table(&VDPO_STEPS, opts, outs)
 }
+/// The `dfbt-deterministic` grid: A-SAC, BPQL, AD-SAC, D-SAC, DFBT-SAC × walkers × constant
+/// Δ 8/32/128, with the pipeline the belief methods read (a medium SAC run, the datasets,
+/// one belief of each kind per delay) as earlier phases.
 pub fn dfbt_deterministic_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     walkers::cells(&DFBT_DETERMINISTIC, opts)
 }
+/// The `dfbt-deterministic` table: normalised scores beside the DFBT-SAC slides' (DATS and
+/// D-Dreamer columns marked not implemented).
 pub fn dfbt_deterministic_table(
     opts: &GridOptions,
     outs: &[CellOutcome],
 ) -> Result<ReproTable, RlError> {
     walkers::table(&DFBT_DETERMINISTIC, opts, outs)
 }
+/// The `dfbt-stochastic` grid: the DFBT-SAC grid under stochastic delays Δ ~ U(1, k),
+/// k = 8/32/128.
 pub fn dfbt_stochastic_cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
     walkers::cells(&DFBT_STOCHASTIC, opts)
 }
+/// The `dfbt-stochastic` table: normalised scores beside the DFBT-SAC slides'.
 pub fn dfbt_stochastic_table(
     opts: &GridOptions,
     outs: &[CellOutcome],
