@@ -647,7 +647,7 @@ pub enum Kind {
     MediumReplay,
     /// A fully trained policy acting with its own exploration noise.
     Expert,
-    /// A medium and an expert dataset concatenated (D4RL's 50/50 mix).
+    /// A medium and an expert dataset concatenated, in that order (D4RL's medium-expert).
     MediumExpert,
     /// Any files concatenated (DFBT trains its belief on random + medium + expert).
     Mixed,
@@ -682,7 +682,8 @@ pub struct MakeArgs {
     pub expert_run: Option<std::path::PathBuf>,
     /// medium-expert: the medium and the expert dataset files.
     pub from: Vec<std::path::PathBuf>,
-    /// Transitions to record (≥ 1; ignored by medium-replay, medium-expert and mixed).
+    /// Transitions to record (≥ 1); medium-replay exports the whole buffer instead, and
+    /// medium-expert and mixed concatenate files.
     pub steps: usize,
     /// The collection's seed: episodes reset with `episode_seed(seed, i)`, and the random
     /// policy's return is measured with it.

@@ -28,7 +28,8 @@ use crate::replay::{ActionCoding, Batch, Columns, Replay};
 /// Where training stands: env steps taken and episodes completed so far.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Clock {
-    /// Agent steps (env steps of the delayed env) taken so far, warm-up included.
+    /// Steps taken so far in the loop's unit: agent steps (env steps of the delayed env, warm-up
+    /// included) online, gradient steps offline, episodes in the tabular AD-QL loop.
     pub step: u64,
     /// Training episodes completed so far.
     pub episode: u64,
@@ -205,7 +206,7 @@ impl<T: OffPolicyLearner + ?Sized> OffPolicyLearner for Box<T> {
 /// One evaluation: deterministic returns of the policy over separately seeded episodes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
-    /// The training step (agent steps) at which the evaluation ran.
+    /// The training step (`Clock::step`, in the loop's unit) at which the evaluation ran.
     pub step: u64,
     /// The mean episode return.
     pub mean: f64,
@@ -377,9 +378,9 @@ pub fn report_evaluation(
 
 /// A whole training run, whatever its loop.
 pub trait Learner {
-    /// Where the run stands (agent steps and episodes done).
+    /// Where the run stands (steps in the loop's unit, and episodes done).
     fn clock(&self) -> Clock;
-    /// The run's length in agent steps, from its config.
+    /// The run's length in `Clock::step` units, from its config (`trainer.total_steps`).
     fn total_steps(&self) -> u64;
     /// Every evaluation so far (the last one at `total_steps`).
     fn evaluations(&self) -> &[Evaluation];

@@ -125,7 +125,7 @@ impl RunConfig {
             .and_then(Value::as_integer)
             .unwrap_or(0) as u64
     }
-    /// `[trainer].total_steps`, the run's length (0 if unset).
+    /// `[trainer].total_steps`, the run's length in the loop's unit (0 if unset).
     pub fn total_steps(&self) -> u64 {
         self.trainer_u64("total_steps")
     }
@@ -303,7 +303,8 @@ pub struct Summary {
     pub delay: usize,
     /// The training seed.
     pub seed: u64,
-    /// Agent steps (online) or gradient steps (offline) trained.
+    /// Steps trained, in the loop's unit (`Clock::step`: agent steps online, gradient steps
+    /// offline).
     pub steps: u64,
     /// Training episodes completed (0 for offline runs).
     pub episodes: u64,

@@ -198,7 +198,7 @@ pub struct CellOutcome {
     pub labels: BTreeMap<String, String>,
     /// The run's `summary.json`.
     pub summary: Summary,
-    /// Every evaluation of the run, in step order (from its metrics).
+    /// Every evaluation of the run, in step order (the `eval` lines of its metrics.jsonl).
     pub evals: Vec<Evaluation>,
 }
 

@@ -178,7 +178,8 @@ pub struct GridResult {
     pub table: Option<ReproTable>,
     /// The wall-clock seconds the selected cells took here.
     pub wall_seconds: f64,
-    /// The number of cells selected (finished ones skipped within it).
+    /// The number of cells the selection took (already finished ones included, though they
+    /// were skipped).
     pub cells_run: usize,
 }
 
