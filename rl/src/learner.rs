@@ -77,7 +77,7 @@ pub trait PrivilegedPolicy {
 /// What an update knows about where the run stands.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateContext {
-    /// Env steps and episodes at the time of the update.
+    /// Where the run stood at the update (steps in the loop's unit, episodes).
     pub clock: Clock,
     /// Updates done before this one (policy delays count these, not env steps).
     pub update: u64,
