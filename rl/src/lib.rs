@@ -19,6 +19,7 @@ pub mod reproduce;
 pub mod rollout;
 pub mod run;
 pub mod schedule;
+pub mod tensorboard;
 pub mod trainer;
 
 pub use error::RlError;

@@ -1,7 +1,8 @@
 //! A training run as the command line does it: the algorithm registry and its tuned
 //! presets, the TOML run configuration (presets < config file < command-line flags), the
 //! output folder (config.toml, metrics.jsonl, curve.csv, curve.svg, checkpoint/,
-//! summary.json), progress reporting, and resume.
+//! summary.json, and with `[log] tensorboard = true` tensorboard/: `crate::tensorboard`),
+//! progress reporting, and resume.
 //!
 //! Everything that can be wrong with the input is checked before anything is written: a run
 //! that fails validation leaves the file system as it found it.
@@ -32,13 +33,27 @@ pub struct RunConfig {
     pub trainer: Table,
     /// The algorithm's own settings (`[agent]`).
     pub agent: Table,
+    /// What the run writes besides its fixed files (`[log]`).
+    pub log: LogOptions,
+}
+
+/// A run's optional outputs: the `[log]` table of a config file and of `config.toml` (so a
+/// resumed run keeps them). They change what is written, never what is learned.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LogOptions {
+    /// Also write the scalars of metrics.jsonl as TensorBoard event files into
+    /// `<run folder>/tensorboard/` (`train --tensorboard`; tags: `crate::tensorboard`).
+    pub tensorboard: bool,
 }
 
 const CONFIG_FORMAT: u32 = 2;
 
 /// The top-level keys of a config file; `versions` and `protocol` are what a run records
 /// about itself and are ignored on reading.
-const TOP_KEYS: &[&str] = &["algo", "env", "trainer", "agent", "versions", "protocol"];
+const TOP_KEYS: &[&str] = &[
+    "algo", "env", "trainer", "agent", "log", "versions", "protocol",
+];
 
 impl RunConfig {
     /// The registry entry of this run's algorithm.
@@ -58,6 +73,7 @@ impl RunConfig {
             env: env.into(),
             trainer: Table::new(),
             agent: Table::new(),
+            log: LogOptions::default(),
         };
         // an ensemble version (sunrise-bpql) starts from its base's presets (bpql's); the
         // env presets come after both defaults, as the more specific
@@ -158,6 +174,19 @@ impl RunConfig {
                 }
             }
         }
+        match file.get("log") {
+            None => {}
+            Some(Value::Table(t)) => {
+                let mut log = Table::try_from(&self.log).expect("LogOptions serialises");
+                merge(&mut log, t);
+                self.log = Value::Table(log)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        RlError::config(format!("{source}: [log]: {}", e.message().trim()))
+                    })?;
+            }
+            Some(_) => return Err(RlError::config(format!("{source}: [log] must be a table"))),
+        }
         Ok(())
     }
 
@@ -248,6 +277,7 @@ impl RunConfig {
             env: &'a str,
             versions: Versions,
             protocol: Protocol<'a>,
+            log: &'a LogOptions,
             trainer: &'a Table,
             agent: &'a Table,
         }
@@ -262,6 +292,7 @@ impl RunConfig {
                 start: self.start_policy().unwrap_or("?"),
                 firewall,
             },
+            log: &self.log,
             trainer: &self.trainer,
             agent: &self.agent,
         })
@@ -365,6 +396,27 @@ impl Record {
             Record::Eval { eval, .. } => eval.step,
         }
     }
+
+    /// The record's scalars as TensorBoard tags (the scheme: `crate::tensorboard`).
+    fn scalars(&self) -> Vec<(String, f32)> {
+        match self {
+            Record::Episode { ret, length, .. } => vec![
+                ("episode/return".into(), *ret as f32),
+                ("episode/length".into(), *length as f32),
+            ],
+            Record::Eval { eval, updates } => [
+                ("mean", eval.mean),
+                ("median", eval.median),
+                ("std", eval.std),
+                ("min", eval.min),
+                ("max", eval.max),
+            ]
+            .iter()
+            .map(|(k, v)| (format!("eval/{k}"), *v as f32))
+            .chain(updates.iter().map(|(k, v)| (format!("train/{k}"), *v as f32)))
+            .collect(),
+        }
+    }
 }
 
 /// The run folder's files.
@@ -445,7 +497,11 @@ fn is_interrupted_write(name: &str) -> bool {
 /// and none is running, so they are garbage, and a resumed run's folder ends the same as
 /// an uninterrupted one's.
 fn remove_interrupted_writes(out: &Path) -> Result<(), RlError> {
-    for dir in [out.to_path_buf(), out.join("checkpoint")] {
+    for dir in [
+        out.to_path_buf(),
+        out.join("checkpoint"),
+        out.join("tensorboard"),
+    ] {
         let Ok(entries) = fs::read_dir(&dir) else {
             continue;
         };
@@ -551,6 +607,17 @@ pub fn execute_with(
             .open(files.path("metrics.jsonl"))
             .map_err(files.io("metrics.jsonl"))?
     };
+    // the event file holds exactly the records kept (on resume: regenerated from them)
+    let mut events = if cfg.log.tensorboard {
+        let history: Vec<(u64, Vec<(String, f32)>)> =
+            records.iter().map(|r| (r.step(), r.scalars())).collect();
+        Some(crate::tensorboard::EventWriter::open(
+            &files.path("tensorboard"),
+            &history,
+        )?)
+    } else {
+        None
+    };
     let mut episodes: Vec<(u64, f64)> = records
         .iter()
         .filter_map(|r| match r {
@@ -617,6 +684,9 @@ pub fn execute_with(
                     serde_json::to_string(&r).expect("serialises")
                 )
                 .map_err(files.io("metrics.jsonl"))?;
+                if let Some(w) = &mut events {
+                    w.write(r.step(), r.scalars())?;
+                }
                 episodes.push((t.clock().step, ret));
             }
             Event::Evaluation { eval, updates } => {
@@ -631,6 +701,10 @@ pub fn execute_with(
                 )
                 .map_err(files.io("metrics.jsonl"))?;
                 metrics.flush().map_err(files.io("metrics.jsonl"))?;
+                if let Some(w) = &mut events {
+                    w.write(r.step(), r.scalars())?;
+                    w.flush()?;
+                }
                 // the curves and the checkpoint (loops that evaluate very often thin them)
                 if t.checkpoint_due() || eval.step >= total {
                     write_curve_csv(&files.path("curve.csv"), t.evaluations())?;
@@ -652,6 +726,9 @@ pub fn execute_with(
         }
         Ok(())
     })?;
+    if let Some(w) = &mut events {
+        w.flush()?;
+    }
     bar.finish();
     if !bar.is_hidden() {
         eprintln!();

@@ -76,6 +76,10 @@ enum Command {
         force: bool,
         #[arg(long)]
         quiet: bool,
+        /// Every training cell also writes TensorBoard event files into its run folder
+        /// (`tensorboard --logdir OUT/cells` overlays them).
+        #[arg(long)]
+        tensorboard: bool,
     },
     /// Build a reproduction's table from the folders of its shards (`reproduce --shard`).
     Merge {
@@ -205,6 +209,10 @@ struct TrainArgs {
     /// No progress bar or per-evaluation lines.
     #[arg(long)]
     quiet: bool,
+    /// Also write the logged scalars as TensorBoard event files into --out/tensorboard/
+    /// (sets `[log] tensorboard = true`, kept in config.toml; with --resume, turns it on).
+    #[arg(long)]
+    tensorboard: bool,
 }
 
 #[derive(Subcommand)]
@@ -375,10 +383,11 @@ fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
             || a.config.is_some()
         {
             return Err(RlError::config(
-                "--resume continues with the run's own config.toml; only --steps (to extend it) may be given",
+                "--resume continues with the run's own config.toml; only --steps (to extend it) and --tensorboard may be given",
             ));
         }
         let mut cfg = rl::run::saved_config(&a.out)?;
+        cfg.log.tensorboard |= a.tensorboard;
         if let Some(steps) = a.steps {
             cfg.set_total_steps(steps);
             cfg.resolve()?;
@@ -413,6 +422,7 @@ fn resolve_train(a: &TrainArgs) -> Result<(RunConfig, OutMode), RlError> {
     if let Some(s) = a.seed {
         cfg.set_seed(s);
     }
+    cfg.log.tensorboard |= a.tensorboard;
     if let Some(path) = &a.dataset {
         if !cfg.trainer.contains_key("dataset") {
             return Err(RlError::config(format!(
@@ -528,6 +538,7 @@ fn default_job() -> ExitCode {
         phase: None,
         force: true,
         progress: Progress::Bar,
+        tensorboard: false,
     };
     match rl::reproduce::run(r, &req) {
         Ok(res) => {
@@ -590,6 +601,7 @@ fn main() -> ExitCode {
             list_cells,
             force,
             quiet,
+            tensorboard,
         } => {
             let progress = if quiet {
                 Progress::Quiet
@@ -602,6 +614,11 @@ fn main() -> ExitCode {
                     if quick { "-quick" } else { "" }
                 ))
             };
+            if tensorboard && matches!(experiment.as_str(), "ib-thesis" | "belief-models") {
+                return fail(format!(
+                    "--tensorboard: {experiment} has no training cells (it is for the grid reproductions)"
+                ));
+            }
             if experiment == "ib-thesis" {
                 let episodes = episodes.unwrap_or(if quick { 200 } else { 1_000 });
                 let out = out.unwrap_or_else(default_out);
@@ -673,6 +690,7 @@ fn main() -> ExitCode {
                 phase,
                 force,
                 progress,
+                tensorboard,
             };
             match rl::reproduce::run(r, &req) {
                 Ok(res) => {

@@ -155,6 +155,8 @@ pub struct GridRun {
     pub phase: Option<u8>,
     pub force: bool,
     pub progress: Progress,
+    /// Every training cell also writes TensorBoard event files (`[log] tensorboard`).
+    pub tensorboard: bool,
 }
 
 /// What a grid run did: the table if every cell is there, and the wall seconds its cells
@@ -177,7 +179,14 @@ fn grid_file(r: &Reproduction, options: &GridOptions, cells: &[Cell]) -> GridFil
 /// Runs a reproduction's cells (all, a shard or one) and, when every cell is finished,
 /// writes its table.
 pub fn run(r: &Reproduction, req: &GridRun) -> Result<GridResult, RlError> {
-    let cells = (r.cells)(&req.options)?;
+    let mut cells = (r.cells)(&req.options)?;
+    if req.tensorboard {
+        for c in &mut cells {
+            if let grid::Job::Train(config) = &mut c.job {
+                config.log.tensorboard = true;
+            }
+        }
+    }
     let file = grid_file(r, &req.options, &cells);
     grid::check_out(&req.out, &file, req.force)?;
     if let Some(id) = req.cell.as_deref()
