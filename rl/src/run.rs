@@ -179,11 +179,9 @@ impl RunConfig {
             Some(Value::Table(t)) => {
                 let mut log = Table::try_from(&self.log).expect("LogOptions serialises");
                 merge(&mut log, t);
-                self.log = Value::Table(log)
-                    .try_into()
-                    .map_err(|e: toml::de::Error| {
-                        RlError::config(format!("{source}: [log]: {}", e.message().trim()))
-                    })?;
+                self.log = Value::Table(log).try_into().map_err(|e: toml::de::Error| {
+                    RlError::config(format!("{source}: [log]: {}", e.message().trim()))
+                })?;
             }
             Some(_) => return Err(RlError::config(format!("{source}: [log] must be a table"))),
         }
@@ -413,7 +411,11 @@ impl Record {
             ]
             .iter()
             .map(|(k, v)| (format!("eval/{k}"), *v as f32))
-            .chain(updates.iter().map(|(k, v)| (format!("train/{k}"), *v as f32)))
+            .chain(
+                updates
+                    .iter()
+                    .map(|(k, v)| (format!("train/{k}"), *v as f32)),
+            )
             .collect(),
         }
     }

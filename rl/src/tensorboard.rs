@@ -295,7 +295,9 @@ pub fn parse(bytes: &[u8]) -> EventLog {
         }
         let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes"));
         let tail = &tail[4..];
-        let Some(len) = usize::try_from(len).ok().filter(|&n| n <= tail.len().saturating_sub(4))
+        let Some(len) = usize::try_from(len)
+            .ok()
+            .filter(|&n| n <= tail.len().saturating_sub(4))
         else {
             break;
         };
@@ -367,18 +369,29 @@ pub struct EventWriter {
 impl EventWriter {
     /// Opens the event file in `dir` (created if missing), rewritten atomically to hold the
     /// `file_version` record and then exactly `history` — the (step, scalars) a resumed run
-    /// keeps, empty for a new run — and ready to append. An event file already there keeps
-    /// its name and lends its wall times to the events of `history` it holds (matched by step
-    /// and first tag); any other event files in `dir` are removed, so the folder stays one run.
+    /// keeps, empty for a new run — and ready to append. An event file already there (of
+    /// several, the one holding the most events) keeps its name and lends its wall times to
+    /// the events of `history` it holds (matched by step and first tag); any other event
+    /// files in `dir` are removed, so the folder stays one run.
     pub fn open(dir: &Path, history: &[(u64, Vec<(String, f32)>)]) -> Result<Self, RlError> {
         fs::create_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
+        // the file kept is the one holding the most events (there is one, unless someone
+        // copied files in)
+        let mut old: Option<(PathBuf, EventLog)> = None;
         let existing = event_files(dir)?;
-        let old = match existing.first() {
-            Some(p) => parse(&fs::read(p).map_err(|e| RlError::io(p, e))?),
-            None => EventLog::default(),
-        };
+        for p in &existing {
+            let log = parse(&fs::read(p).map_err(|e| RlError::io(p, e))?);
+            if old
+                .as_ref()
+                .is_none_or(|o| log.events.len() > o.1.events.len())
+            {
+                old = Some((p.clone(), log));
+            }
+        }
+        let (kept, old) = old.unzip();
+        let old = old.unwrap_or_default();
         let start = old.start_wall_time.unwrap_or_else(now);
-        let path = existing.first().cloned().unwrap_or_else(|| {
+        let path = kept.unwrap_or_else(|| {
             dir.join(format!(
                 "{FILE_PREFIX}.{}.{}",
                 start.floor() as u64,
@@ -407,7 +420,7 @@ impl EventWriter {
             frame_record(&encode_event(&event), &mut bytes);
         }
         nn::write_atomic(&path, &bytes)?;
-        for other in existing.iter().skip(1) {
+        for other in existing.iter().filter(|p| **p != path) {
             fs::remove_file(other).map_err(|e| RlError::io(other, e))?;
         }
         let file = fs::OpenOptions::new()
@@ -462,6 +475,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::manual_rotate)] // the formula as TFRecord's spec writes it
     fn masked_crc_is_tensorflows() {
         // ((0xE3069283 >> 15) | (0xE3069283 << 17)) + 0xa282ead8, by hand:
         // rotate right 15 = 0x2507C60D, + 0xA282EAD8 = 0xC78AB0E5
@@ -504,8 +518,8 @@ mod tests {
         let mut want = vec![0x09];
         want.extend_from_slice(&1.5f64.to_le_bytes());
         want.extend_from_slice(&[0x10, 0xac, 0x02]); // step 300
-        // summary (field 5, 9 bytes) { value (field 1, 7 bytes) { tag "a", simple_value 2.0 } }
-        want.extend_from_slice(&[0x2a, 9, 0x0a, 7, 0x0a, 1, b'a', 0x15]);
+        // summary (field 5, 10 bytes) { value (field 1, 8 bytes) { tag "a", simple_value 2.0 } }
+        want.extend_from_slice(&[0x2a, 10, 0x0a, 8, 0x0a, 1, b'a', 0x15]);
         want.extend_from_slice(&2.0f32.to_le_bytes());
         assert_eq!(encode_event(&e), want);
     }
@@ -563,7 +577,7 @@ mod tests {
         let w = EventWriter::open(&dir, &[row(10, 1.0), row(20, 2.0)]).unwrap();
         assert_eq!(w.path(), first);
         drop(w);
-        assert_eq!(event_files(&dir).unwrap(), [first.clone()]);
+        assert_eq!(event_files(&dir).unwrap(), std::slice::from_ref(&first));
         let after = parse(&fs::read(&first).unwrap());
         assert_eq!(after.start_wall_time, before.start_wall_time);
         assert_eq!(after.events, before.events[..2]);

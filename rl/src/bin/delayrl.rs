@@ -616,7 +616,7 @@ fn main() -> ExitCode {
             };
             if tensorboard && matches!(experiment.as_str(), "ib-thesis" | "belief-models") {
                 return fail(format!(
-                    "--tensorboard: {experiment} has no training cells (it is for the grid reproductions)"
+                    "--tensorboard is for the grid reproductions ({experiment} runs outside the grid)"
                 ));
             }
             if experiment == "ib-thesis" {
