@@ -35,6 +35,13 @@ hidden = [32, 32]
 batch_size = 32
 "#;
 
+/// The venv's python, installed once (both tests ask; the first installs, the other waits).
+fn python() -> PathBuf {
+    static VENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    VENV.get_or_init(|| common::python_venv("venv-tb", &[TENSORBOARD]))
+        .join("bin/python")
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("tensorboard_{name}"));
     let _ = fs::remove_dir_all(&dir);
@@ -148,8 +155,7 @@ fn values(s: &Scalars) -> Vec<(&(String, u64), u32)> {
 #[test]
 fn event_files_hold_every_scalar_of_metrics_jsonl_and_survive_a_resume() {
     let started = std::time::Instant::now();
-    let venv = common::python_venv("venv-tb", &[TENSORBOARD]);
-    let python = venv.join("bin/python");
+    let python = python();
     let dir = scratch("runs");
     let cfg = dir.join("run.toml");
     fs::write(&cfg, CONFIG).unwrap();
@@ -246,7 +252,7 @@ fn event_files_hold_every_scalar_of_metrics_jsonl_and_survive_a_resume() {
 }
 
 #[test]
-fn a_run_without_the_option_writes_no_event_files_and_bad_log_keys_are_refused() {
+fn without_the_option_no_event_files_bad_log_keys_refused_and_resume_turns_it_on() {
     let dir = scratch("off");
     let cfg = dir.join("run.toml");
     fs::write(&cfg, CONFIG).unwrap();
@@ -266,6 +272,21 @@ fn a_run_without_the_option_writes_no_event_files_and_bad_log_keys_are_refused()
         "{stderr}"
     );
     assert!(!never.exists());
+    // `--resume --tensorboard` turns it on for the rest of the run, the steps already logged
+    // included (regenerated from metrics.jsonl)
+    train(&[
+        "--resume",
+        "--steps",
+        "2000",
+        "--tensorboard",
+        "--out",
+        s(&out),
+    ]);
+    let config = fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("[log]\ntensorboard = true"), "{config}");
+    let got = read_back(&python(), &out);
+    assert_matches_metrics(&got, &out);
+    assert!(got.contains_key(&("eval/mean".to_string(), 1000)));
 }
 
 fn copy_dir(from: &Path, to: &Path) {
