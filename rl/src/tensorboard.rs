@@ -55,6 +55,10 @@
 //! same step and first tag where there is one (TensorBoard's relative and wall-time axes
 //! then survive a resume), and the current time otherwise. A resumed run's event file holds
 //! the same (tag, step, value) triples as an uninterrupted one's; only wall times differ.
+//! TensorBoard's own remedy, a `SessionLog { status: START }` event at the restart step that
+//! tells its reader to drop the later steps, is not used: the orphans would stay in the
+//! file for every reader that does not implement that purge, and the file would no longer
+//! be a plain view of `metrics.jsonl`.
 
 use std::collections::{HashMap, VecDeque};
 use std::fs;
