@@ -1,5 +1,6 @@
 //! Replay, the learner interface, the RL algorithms (the delayed-RL family among them), the
 //! reproductions of published tables and the `delayrl` command line.
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod algorithms;

@@ -31,13 +31,19 @@ use crate::common::sac::{GaussianActor, TwinCritic};
 /// N tanh-Gaussian actors: an ensemble trunk with ensemble mean and log-std heads.
 #[derive(Clone, Debug)]
 pub struct EnsembleGaussianActor<T: Float = f32> {
+    /// N stacked ReLU MLPs from the input through the `hidden` sizes (ReLU after the last layer
+    /// too).
     pub trunk: EnsembleMlp<T>,
+    /// N linear mean heads, μ_i `[N, B, A]`.
     pub mean: EnsembleLinear<T>,
+    /// N linear raw log-std heads `[N, B, A]`.
     pub log_std: EnsembleLinear<T>,
 }
 impl_module!(EnsembleGaussianActor<T> { trunk, mean, log_std });
 
 impl<T: Float> EnsembleGaussianActor<T> {
+    /// `members` actors on `input` features, trunk sizes `hidden`, `action_dim` outputs per head,
+    /// each member initialised independently by `init`.
     pub fn new(
         members: usize,
         input: usize,
@@ -60,6 +66,7 @@ impl<T: Float> EnsembleGaussianActor<T> {
             log_std: EnsembleLinear::new(members, last, action_dim, init, rng),
         }
     }
+    /// N, the number of members.
     pub fn members(&self) -> usize {
         self.trunk.members()
     }
@@ -99,12 +106,16 @@ impl<T: Float> EnsembleGaussianActor<T> {
 /// N twin critics: member i's (Q_i1, Q_i2) are slice i of two ensemble MLPs on [c; a].
 #[derive(Clone, Debug)]
 pub struct EnsembleTwinCritic<T: Float = f32> {
+    /// The first critic of every member: N stacked MLPs [c; a] → `hidden` → 1.
     pub q1: EnsembleMlp<T>,
+    /// The second critic of every member, of the same shape.
     pub q2: EnsembleMlp<T>,
 }
 impl_module!(EnsembleTwinCritic<T> { q1, q2 });
 
 impl<T: Float> EnsembleTwinCritic<T> {
+    /// `members` twin critics on `input` + `action_dim` features with hidden sizes `hidden`,
+    /// initialised by `init`.
     pub fn new(
         members: usize,
         input: usize,
@@ -123,6 +134,7 @@ impl<T: Float> EnsembleTwinCritic<T> {
             q2: EnsembleMlp::new(members, &cfg, rng),
         }
     }
+    /// N, the number of members.
     pub fn members(&self) -> usize {
         self.q1.members()
     }
@@ -156,6 +168,8 @@ impl<T: Float> EnsembleTwinCritic<T> {
 /// N Q-networks, optionally dueling (Q_i = V_i + A_i − mean A_i), evaluated together.
 #[derive(Clone, Debug)]
 pub struct EnsembleQNetwork<T: Float = f32> {
+    /// N stacked MLPs from the input to one output per action (ReLU hidden layers); with dueling
+    /// heads their last layer gives the advantages A_i.
     pub trunk: EnsembleMlp<T>,
     /// Dueling: the value heads V_i; the trunk's last layer is then the advantage heads.
     pub value: Option<EnsembleLinear<T>>,
@@ -163,6 +177,8 @@ pub struct EnsembleQNetwork<T: Float = f32> {
 impl_module!(EnsembleQNetwork<T> { trunk, value });
 
 impl<T: Float> EnsembleQNetwork<T> {
+    /// `members` Q-networks `input` → `hidden` → `actions`, with value heads V_i on the last hidden
+    /// features when `dueling` (the ensemble form of [`QNetwork::new`]).
     pub fn new(
         members: usize,
         input: usize,
@@ -181,9 +197,11 @@ impl<T: Float> EnsembleQNetwork<T> {
             dueling.then(|| EnsembleLinear::new(members, last_hidden, 1, Init::TorchDefault, rng));
         EnsembleQNetwork { trunk, value }
     }
+    /// N, the number of members.
     pub fn members(&self) -> usize {
         self.trunk.members()
     }
+    /// The number of actions, the width of each member's output.
     pub fn actions(&self) -> usize {
         self.trunk.layers.last().unwrap().weight.value.dims()[2]
     }

@@ -26,8 +26,13 @@ use crate::trainer::EnvDims;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InputKind {
+    /// The true state s_k to train on, the newest arrived state s_{t−Δ} to act on (`bc`, `cql`,
+    /// `iql`).
     State,
+    /// The augmented state x = (s_{k−Δ}, a_{k−Δ..k−1}), from dataset windows and the view
+    /// (`aug-*`).
     Augmented,
+    /// A frozen pretrained belief's forecast ŝ = b(x) (`belief-*`).
     Belief,
 }
 
@@ -45,7 +50,9 @@ impl InputKind {
 /// Per-dimension state statistics: inputs see (s − mean) / std.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StateNorm {
+    /// Per-dimension mean of the dataset's states, length |S| (zeros with `normalize_states` off).
     pub mean: Vec<f32>,
+    /// Per-dimension std of the dataset's states, length |S| (ones with `normalize_states` off).
     pub std: Vec<f32>,
 }
 
@@ -60,8 +67,11 @@ impl StateNorm {
 /// An offline learner's input: its kind, the normaliser and (Belief) the frozen belief.
 #[derive(Clone, Debug)]
 pub struct Input {
+    /// Which of the three inputs the learner reads.
     pub kind: InputKind,
+    /// The dataset's state statistics, applied to the state part of every input.
     pub norm: StateNorm,
+    /// The frozen belief b; `Some` exactly for [`InputKind::Belief`].
     pub belief: Option<Belief>,
     state_dim: usize,
     view_dim: usize,
@@ -308,6 +318,7 @@ where
 macro_rules! offline_family {
     ($config:ty, $make:expr; $($stat:ident: $kind:ident, $name:literal, $paper:literal, $summary:literal;)*) => {
         $(
+            #[doc = concat!("The registry entry `", $name, "` (", $paper, "): ", $summary, ".")]
             pub static $stat: $crate::registry::Algorithm = $crate::registry::Algorithm {
                 name: $name,
                 paper: $paper,

@@ -16,25 +16,42 @@ use serde::{Deserialize, Serialize};
 use crate::learner::Clock;
 use crate::schedule::Linear as LinearSchedule;
 
+/// The per-sample penalty ℓ of the TD error δ = Q(x, a) − y (see [`td_penalty`]); TOML `"huber"` or
+/// `"mse"`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TdLoss {
+    /// Huber with threshold 1: ½δ² for |δ| ≤ 1, |δ| − ½ beyond (the DQN paper's clipped error).
     Huber,
+    /// The square δ².
     Mse,
 }
 
+/// How a target network follows its online network; TOML `{ kind = "hard", period = 500 }`,
+/// `{ kind = "hard_episodes", period = 1 }` or `{ kind = "polyak", tau = 0.005 }`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TargetUpdate {
     /// Copy the online network every this many environment steps.
-    Hard { period: u64 },
+    Hard {
+        /// Environment steps between copies (≥ 1).
+        period: u64,
+    },
     /// Copy it after every this many completed episodes (the Industrial Benchmark thesis).
-    HardEpisodes { period: u64 },
+    HardEpisodes {
+        /// Completed episodes between copies (≥ 1).
+        period: u64,
+    },
     /// θ̄ ← τθ + (1 − τ)θ̄ after every update.
-    Polyak { tau: f64 },
+    Polyak {
+        /// τ in (0, 1], the weight of the online parameters in each soft update.
+        tau: f64,
+    },
 }
 
 impl TargetUpdate {
+    /// Checks the rule's parameters (periods ≥ 1, τ in (0, 1]); `key` names the TOML key in the
+    /// error.
     pub fn validate(&self, key: &str) -> Result<(), crate::RlError> {
         let bad = |why: &str| Err(crate::RlError::config(format!("agent.{key}: {why}")));
         match *self {
@@ -66,12 +83,28 @@ impl TargetUpdate {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Epsilon {
     /// From `start` to `end` linearly over the first `steps` env steps.
-    Linear { start: f64, end: f64, steps: u64 },
+    Linear {
+        /// ε at step 0, in [0, 1].
+        start: f64,
+        /// ε from step `steps` on, in [0, 1].
+        end: f64,
+        /// Env steps of the linear decay.
+        steps: u64,
+    },
     /// ε = max(end, start · decay^k) after k completed episodes (the IB thesis).
-    PerEpisode { start: f64, end: f64, decay: f64 },
+    PerEpisode {
+        /// ε before the first episode ends, in [0, 1].
+        start: f64,
+        /// The floor of ε, in [0, 1].
+        end: f64,
+        /// Factor in (0, 1] applied to ε per completed episode.
+        decay: f64,
+    },
 }
 
 impl Epsilon {
+    /// ε at `clock`: by env steps for [`Epsilon::Linear`], by completed episodes for
+    /// [`Epsilon::PerEpisode`].
     pub fn at(&self, clock: Clock) -> f64 {
         match *self {
             Epsilon::Linear { start, end, steps } => {
@@ -82,6 +115,7 @@ impl Epsilon {
             }
         }
     }
+    /// Checks that `start` and `end` lie in [0, 1] and `decay` in (0, 1].
     pub fn validate(&self) -> Result<(), crate::RlError> {
         let bad = |key: &str, why: &str| Err(crate::RlError::config(format!("agent.{key}: {why}")));
         let (start, end) = match *self {
@@ -103,6 +137,8 @@ impl Epsilon {
 /// A Q-network: an MLP trunk, optionally with a dueling head.
 #[derive(Clone, Debug)]
 pub struct QNetwork<T: Float = f32> {
+    /// The MLP from the input to one output per action (ReLU hidden layers, linear output); with a
+    /// dueling head its last layer gives the advantages A(s, ·).
     pub trunk: Mlp<T>,
     /// Dueling: the value head V(s); the trunk's last layer is then the advantage head.
     pub value: Option<Linear<T>>,
@@ -110,6 +146,8 @@ pub struct QNetwork<T: Float = f32> {
 impl_module!(QNetwork<T> { trunk, value });
 
 impl<T: Float> QNetwork<T> {
+    /// A Q-network `input` → `hidden` → `actions` (ReLU between layers, PyTorch's default init),
+    /// with a value head V(s) on the last hidden features when `dueling`.
     pub fn new(
         input: usize,
         actions: usize,
@@ -142,6 +180,7 @@ impl<T: Float> QNetwork<T> {
         let v = value.forward(g, h);
         dueling(g, v, adv)
     }
+    /// The number of actions, the width of the output.
     pub fn actions(&self) -> usize {
         self.trunk.d_out()
     }
@@ -217,7 +256,9 @@ pub fn td_loss<'a, T: Float>(
 /// What a TD step reports.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TdStep {
+    /// The batch's loss L before the step.
     pub loss: f32,
+    /// Mean of Q(x, a) over the batch, for the logs.
     pub mean_q: f32,
     /// |δ| per sample, for prioritised replay.
     pub td: Vec<f64>,

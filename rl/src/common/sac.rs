@@ -28,13 +28,19 @@ use crate::replay::Batch;
 /// bounds it).
 #[derive(Clone, Debug)]
 pub struct GaussianActor<T: Float = f32> {
+    /// ReLU MLP from the input through the `hidden` sizes (ReLU after the last layer too), shared
+    /// by both heads.
     pub trunk: Mlp<T>,
+    /// Linear head giving the mean μ `[B, A]` of the pre-tanh Gaussian.
     pub mean: Linear<T>,
+    /// Linear head giving the raw, unbounded log-std `[B, A]`.
     pub log_std: Linear<T>,
 }
 impl_module!(GaussianActor<T> { trunk, mean, log_std });
 
 impl<T: Float> GaussianActor<T> {
+    /// An actor on `input` features with trunk sizes `hidden` and `action_dim` outputs per head,
+    /// every layer initialised by `init`.
     pub fn new(
         input: usize,
         hidden: &[usize],
@@ -82,12 +88,16 @@ impl<T: Float> GaussianActor<T> {
 /// Twin Q-networks on [input; action].
 #[derive(Clone, Debug)]
 pub struct TwinCritic<T: Float = f32> {
+    /// The first critic, an MLP [input; action] → `hidden` → 1 (ReLU hidden layers).
     pub q1: Mlp<T>,
+    /// The second critic, of the same shape and independently initialised.
     pub q2: Mlp<T>,
 }
 impl_module!(TwinCritic<T> { q1, q2 });
 
 impl<T: Float> TwinCritic<T> {
+    /// Two critics on `input` + `action_dim` features with hidden sizes `hidden`, each initialised
+    /// by `init`.
     pub fn new(
         input: usize,
         action_dim: usize,
@@ -197,9 +207,14 @@ pub fn temperature_loss<T: Float>(
 /// The learned temperature α = exp(log α) with its optimiser (or a fixed α).
 #[derive(Clone, Debug)]
 pub struct Temperature {
+    /// log α, the trained parameter (α = exp(log α) stays positive).
     pub log_alpha: Param,
+    /// Adam on log α (learning rate `lr` of [`Temperature::new`]).
     pub opt: Adam,
+    /// H̄, the entropy target of L_α: −|A|, minus the action dimension.
     pub target_entropy: f32,
+    /// Whether α is learned; when false, [`Temperature::step`] does nothing and α stays at its
+    /// initial value.
     pub autotune: bool,
     lr: f64,
 }
@@ -216,6 +231,7 @@ impl Temperature {
             lr,
         }
     }
+    /// α = exp(log α), the current entropy weight.
     pub fn alpha(&self) -> f32 {
         self.log_alpha.value.item().exp()
     }
@@ -233,6 +249,7 @@ impl Temperature {
         };
         self.opt.step(&mut self.log_alpha, &grads);
     }
+    /// Scales the learning rate to `f` times its configured value (the trainer's LR schedule).
     pub fn set_lr_fraction(&mut self, f: f64) {
         self.opt.set_lr(self.lr * f);
     }
@@ -241,6 +258,7 @@ impl Temperature {
         super::save_net(dir, name, &self.log_alpha)?;
         super::save_opt(dir, &format!("{name}_opt"), &self.opt)
     }
+    /// Reads log α and its optimiser back from what [`Temperature::save`] wrote under `name`.
     pub fn load(&mut self, dir: &std::path::Path, name: &str) -> Result<(), crate::RlError> {
         super::load_net(dir, name, &mut self.log_alpha)?;
         self.opt = super::load_opt(dir, &format!("{name}_opt"), &self.log_alpha)?;
@@ -280,7 +298,9 @@ pub fn soft_target(
 /// What a critic step reports.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CriticStep {
+    /// The critic loss L_Q (sum over both critics) before the step.
     pub loss: f32,
+    /// Mean of Q1(c, a) over the batch, for the logs.
     pub mean_q: f32,
     /// |Q1 − y| per sample.
     pub td: Vec<f64>,
@@ -329,7 +349,9 @@ pub fn critic_step(
 /// constant, for methods whose L_α reuses them).
 #[derive(Clone, Debug)]
 pub struct ActorStep {
+    /// The actor loss L_π before the step.
     pub loss: f32,
+    /// log π(ã|p) of the step's reparameterised sample, `[B, 1]`.
     pub log_prob: Tensor,
 }
 
@@ -411,9 +433,13 @@ pub fn min_q(critic: &TwinCritic, x: &Tensor, a: &Tensor) -> Vec<f32> {
 /// reference: the true state everywhere.
 #[derive(Clone, Copy, Debug)]
 pub struct SacInputs<'b> {
+    /// The actor's input at the sampled transition, `[B, p]`.
     pub actor: &'b Tensor,
+    /// The actor's input at the bootstrap (next) state, `[B, p]`, for the soft target.
     pub actor_next: &'b Tensor,
+    /// The critics' input at the sampled transition, `[B, c]` (without the action).
     pub critic: &'b Tensor,
+    /// The critics' input at the bootstrap state, `[B, c]`.
     pub critic_next: &'b Tensor,
 }
 
@@ -436,7 +462,9 @@ pub trait SacFamily: Send + 'static {
 /// What the latest update did, for the logs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SacStats {
+    /// The critic loss L_Q of the update.
     pub critic_loss: f32,
+    /// Mean of Q1(c, a) over the batch.
     pub mean_q: f32,
     /// None when the update did not step the actor (policy frequency).
     pub actor_loss: Option<f32>,
@@ -454,14 +482,23 @@ pub struct SacStats {
 ///         each followed by L_α on a fresh no-grad sample
 /// ```
 pub struct SacCore {
+    /// The SAC hyper-parameters (learning rates, τ, policy frequency, temperature, network sizes).
     pub cfg: crate::algorithms::sac::SacConfig,
+    /// The tanh-Gaussian policy π(·|p).
     pub actor: GaussianActor,
+    /// The twin critics Q_1, Q_2 on (c, a).
     pub critic: TwinCritic,
+    /// Q̄_1, Q̄_2: the Polyak-averaged copies that the soft target bootstraps from.
     pub target_critic: TwinCritic,
+    /// The entropy weight α and its optimiser.
     pub temperature: Temperature,
+    /// The tanh squashing onto the action box (scale c and offset b) and the log-std bound.
     pub head: TanhGaussian,
+    /// Adam on the actor (learning rate `cfg.actor_lr`).
     pub actor_opt: Adam,
+    /// Adam on both critics (learning rate `cfg.critic_lr`).
     pub critic_opt: Adam,
+    /// What the latest update did, for [`SacCore::metrics`].
     pub last: SacStats,
 }
 
@@ -491,6 +528,7 @@ impl SacCore {
         }
     }
 
+    /// α, the current entropy weight.
     pub fn alpha(&self) -> f32 {
         self.temperature.alpha()
     }
@@ -556,12 +594,16 @@ impl SacCore {
         act(&self.actor, &self.head, input, explore, rng)
     }
 
+    /// Scales the actor, critic and temperature learning rates to `f` times their configured
+    /// values.
     pub fn set_lr_fraction(&mut self, f: f64) {
         self.actor_opt.set_lr(self.cfg.actor_lr * f);
         self.critic_opt.set_lr(self.cfg.critic_lr * f);
         self.temperature.set_lr_fraction(f);
     }
 
+    /// The latest update's `critic_loss`, `mean_q`, `alpha` and (when the actor stepped)
+    /// `actor_loss`.
     pub fn metrics(&self) -> Vec<(&'static str, f64)> {
         let mut m = vec![
             ("critic_loss", self.last.critic_loss as f64),
@@ -604,15 +646,22 @@ impl SacCore {
 /// A SAC-style learner's networks and optimisers as checkpoint files (`{prefix}actor.json`,
 /// `{prefix}critic.json`, …): what `SacCore` and CQL's core (`algorithms::cql`) save.
 pub struct SacNets<'a> {
+    /// The policy network, saved as `{prefix}actor.json`.
     pub actor: &'a GaussianActor,
+    /// The twin critics, `{prefix}critic.json`.
     pub critic: &'a TwinCritic,
+    /// The target critics, `{prefix}target_critic.json`.
     pub target_critic: &'a TwinCritic,
+    /// The actor's optimiser, `{prefix}actor_opt.json`.
     pub actor_opt: &'a Adam,
+    /// The critics' optimiser, `{prefix}critic_opt.json`.
     pub critic_opt: &'a Adam,
+    /// The temperature, `{prefix}log_alpha.json` and `{prefix}log_alpha_opt.json`.
     pub temperature: &'a Temperature,
 }
 
 impl SacNets<'_> {
+    /// Writes every network and optimiser into `dir`, each file name prefixed by `prefix`.
     pub fn save(&self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
         use crate::common::{save_net, save_opt};
         save_net(dir, &format!("{prefix}actor"), self.actor)?;
@@ -626,15 +675,23 @@ impl SacNets<'_> {
 
 /// `SacNets` to read back into (every name and shape checked).
 pub struct SacNetsMut<'a> {
+    /// Where `{prefix}actor.json` is read into.
     pub actor: &'a mut GaussianActor,
+    /// Where `{prefix}critic.json` is read into.
     pub critic: &'a mut TwinCritic,
+    /// Where `{prefix}target_critic.json` is read into.
     pub target_critic: &'a mut TwinCritic,
+    /// Replaced by `{prefix}actor_opt.json` (checked against the actor).
     pub actor_opt: &'a mut Adam,
+    /// Replaced by `{prefix}critic_opt.json` (checked against the critics).
     pub critic_opt: &'a mut Adam,
+    /// Where `{prefix}log_alpha.json` and its optimiser are read into.
     pub temperature: &'a mut Temperature,
 }
 
 impl SacNetsMut<'_> {
+    /// Reads what [`SacNets::save`] wrote under `prefix` from `dir`; errors on a missing file or a
+    /// name or shape mismatch.
     pub fn load(self, dir: &std::path::Path, prefix: &str) -> Result<(), crate::RlError> {
         use crate::common::{load_net, load_opt};
         load_net(dir, &format!("{prefix}actor"), self.actor)?;

@@ -55,7 +55,9 @@ pub struct SunriseConfig {
     pub temperature: f64,
     /// λ of UCB exploration (0: one random member per episode).
     pub ucb_lambda: f64,
+    /// How the Bellman backups are weighted: SUNRISE's uncertainty weight (default) or an ablation.
     pub weighting: Weighting,
+    /// What each member's masked loss is divided by (default: the mean over its own samples).
     pub normalise: Normalise,
 }
 
