@@ -65,9 +65,13 @@ impl rand::TryRng for RngRef<'_> {
 /// a GELU MLP, GPT-2 / DFBT initialisation (N(0, 0.02) weights, zero biases).
 #[derive(Clone, Debug)]
 pub struct CausalTrunk<T: Float = f32> {
+    /// Learned position embeddings E_pos added to the tokens (at most Δ positions).
     pub positions: LearnedPositions<T>,
+    /// LN_0, the layer norm on the embedded tokens before dropout.
     pub ln_in: LayerNorm<T>,
+    /// The causal pre-LN blocks (GELU feed-forward), ending with the final norm LN_f.
     pub blocks: TransformerEncoder<T>,
+    /// Dropout on the normed tokens; active only when a training RNG is passed.
     pub dropout: Dropout,
 }
 impl_module!(CausalTrunk<T> { positions, ln_in, blocks });
@@ -76,6 +80,8 @@ impl_module!(CausalTrunk<T> { positions, ln_in, blocks });
 pub const TRUNK_INIT: Init = Init::Normal { std: 0.02 };
 
 impl<T: Float> CausalTrunk<T> {
+    /// A trunk of `layers` blocks of width `d_model` with `heads` heads, feed-forward width `d_ff`
+    /// and dropout rate `dropout`, over at most `max_len` tokens.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         d_model: usize,
@@ -132,14 +138,19 @@ pub fn state_action_tokens<T: Float>(g: &mut Graph<'_, T>, state: Var, actions: 
     g.concat_last(&[s, actions])
 }
 
+/// DFBT's direct forecaster (the module docs' equations): encoder, token projection, causal trunk,
+/// latent head and decoder, all Δ forecasts in one pass.
 #[derive(Clone, Debug)]
 pub struct DirectForecaster<T: Float = f32> {
+    /// E, the bias-free state encoder s → latent.
     pub encoder: Mlp<T>,
+    /// D, the bias-free decoder latent → s.
     pub decoder: Mlp<T>,
     /// W_a: action embedding.
     pub action_embed: Linear<T>,
     /// W_h: token projection of [z ; W_a a].
     pub token: Linear<T>,
+    /// The causal transformer over the T tokens.
     pub trunk: CausalTrunk<T>,
     /// W_o: the latent head.
     pub head: Linear<T>,
@@ -147,6 +158,8 @@ pub struct DirectForecaster<T: Float = f32> {
 impl_module!(DirectForecaster<T> { encoder, decoder, action_embed, token, trunk, head });
 
 impl<T: Float> DirectForecaster<T> {
+    /// A forecaster of `cfg`'s sizes, initialised as DFBT's reference ([`TRUNK_INIT`] for the
+    /// transformer).
     pub fn new(cfg: &BeliefConfig, rng: &mut impl Rng) -> Self {
         let (encoder, decoder) = autoencoder(cfg, rng);
         let (init, d) = (TRUNK_INIT, cfg.d_model);

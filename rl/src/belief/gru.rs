@@ -18,9 +18,13 @@ use rand::Rng;
 use super::BeliefConfig;
 use super::direct::autoencoder;
 
+/// The recurrent forecaster (the module docs' equations): the autoencoder's latent of the observed
+/// state starts a GRU over the actions.
 #[derive(Clone, Debug)]
 pub struct GruForecaster<T: Float = f32> {
+    /// E, the bias-free state encoder s → latent (h_0).
     pub encoder: Mlp<T>,
+    /// D, the bias-free decoder h → ŝ.
     pub decoder: Mlp<T>,
     /// GRU(a, h) → h′ with |h| = the latent's size.
     pub cell: GruCell<T>,
@@ -28,6 +32,7 @@ pub struct GruForecaster<T: Float = f32> {
 impl_module!(GruForecaster<T> { encoder, decoder, cell });
 
 impl<T: Float> GruForecaster<T> {
+    /// A forecaster of `cfg`'s sizes (the GRU's hidden size is `cfg.latent`).
     pub fn new(cfg: &BeliefConfig, rng: &mut impl Rng) -> Self {
         let (encoder, decoder) = autoencoder(cfg, rng);
         GruForecaster {

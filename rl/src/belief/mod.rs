@@ -61,6 +61,7 @@ pub enum BeliefKind {
 }
 
 impl BeliefKind {
+    /// The kind's TOML name: `"transformer"`, `"recursive"` or `"gru"`.
     pub fn name(self) -> &'static str {
         match self {
             BeliefKind::Transformer => "transformer",
@@ -75,19 +76,29 @@ impl BeliefKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BeliefConfig {
+    /// Which forecaster (default: DFBT's transformer).
     pub kind: BeliefKind,
     /// Δ: the longest forecast (the number of tokens).
     pub delay: usize,
+    /// |S|, the state size; filled from the dataset when training (`delayrl belief train`).
     pub state_dim: usize,
+    /// |A|, the action size (values per action); filled from the dataset when training.
     pub action_dim: usize,
     /// Autoencoder: s → hidden → latent (ReLU, no biases) and back.
     pub ae_hidden: usize,
+    /// The autoencoder's latent size; also the GRU's hidden size and the recursive model's state
+    /// (default 256).
     pub latent: usize,
-    /// Transformer: width, blocks, heads, feed-forward width, dropout.
+    /// Transformer: the token width (default 256; also the width of DFBT's action
+    /// embedding).
     pub d_model: usize,
+    /// Transformer: the number of pre-LN blocks (default 10).
     pub layers: usize,
+    /// Transformer: attention heads per block, dividing `d_model` (default 4).
     pub heads: usize,
+    /// Transformer: the feed-forward width inside each block (default 256).
     pub d_ff: usize,
+    /// Transformer: the dropout rate in [0, 1) on the tokens and inside the blocks (default 0.1).
     pub dropout: f64,
     /// Recursive model: hidden sizes of f(z, a).
     pub dynamics_hidden: Vec<usize>,
@@ -113,6 +124,8 @@ impl Default for BeliefConfig {
 }
 
 impl BeliefConfig {
+    /// Checks the sizes: Δ in 1..=1024, every size positive, `heads` dividing `d_model`
+    /// (transformer), dropout in [0, 1).
     pub fn validate(&self) -> Result<(), RlError> {
         let bad = |k: &str, m: String| Err(RlError::config(format!("belief.{k}: {m}")));
         if !(1..=1024).contains(&self.delay) {
@@ -152,17 +165,21 @@ impl BeliefConfig {
 /// Per-dimension state statistics of the training data: the model sees (s − mean) / std.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normaliser {
+    /// Per-dimension mean of the training states, length |S|.
     pub mean: Vec<f32>,
+    /// Per-dimension std of the training states, length |S|, every value positive.
     pub std: Vec<f32>,
 }
 
 impl Normaliser {
+    /// The normaliser that changes nothing (mean 0, std 1) for states of size `dim`.
     pub fn identity(dim: usize) -> Self {
         Normaliser {
             mean: vec![0.0; dim],
             std: vec![1.0; dim],
         }
     }
+    /// Appends (s − mean) / std of `s` to `out`.
     pub fn apply(&self, s: &[f32], out: &mut Vec<f32>) {
         out.extend(
             s.iter()
@@ -171,6 +188,7 @@ impl Normaliser {
                 .map(|((v, m), d)| (v - m) / d),
         );
     }
+    /// The state (z · std + mean) of normalised values `z`.
     pub fn invert(&self, z: &[f32]) -> Vec<f32> {
         z.iter()
             .zip(&self.mean)
@@ -180,11 +198,14 @@ impl Normaliser {
     }
 }
 
-/// One of the two forecasters (a `Module` either way).
+/// One of the three forecasters (a `Module` either way).
 #[derive(Clone, Debug)]
 pub enum Forecaster<T: Float = f32> {
+    /// DFBT's direct transformer ([`BeliefKind::Transformer`]).
     Direct(Box<DirectForecaster<T>>),
+    /// D-SAC's recursive one-step model ([`BeliefKind::Recursive`]).
     Recursive(Box<RecursiveForecaster<T>>),
+    /// The GRU baseline ([`BeliefKind::Gru`]).
     Gru(Box<GruForecaster<T>>),
 }
 
@@ -213,6 +234,7 @@ impl<T: Float> Module<T> for Forecaster<T> {
 }
 
 impl<T: Float> Forecaster<T> {
+    /// A freshly initialised forecaster of `cfg.kind` and `cfg`'s sizes.
     pub fn new(cfg: &BeliefConfig, rng: &mut impl rand::Rng) -> Self {
         match cfg.kind {
             BeliefKind::Transformer => {
@@ -241,7 +263,8 @@ impl<T: Float> Forecaster<T> {
     }
     /// The training loss on a batch of windows: the direct model's masked MSE over all
     /// positions (eq. of §14); the recursive model's one-step MSE plus its autoencoder's
-    /// reconstruction (§16: trained on single transitions).
+    /// reconstruction (§16: trained on single transitions); the GRU's masked MSE like the
+    /// direct model's.
     pub fn loss<'a>(
         &'a self,
         g: &mut Graph<'a, T>,
@@ -294,10 +317,15 @@ pub fn masked_mse<T: Float>(
 /// of valid positions (broadcast over the state dimensions).
 #[derive(Clone, Debug)]
 pub struct Windows<T: Float = f32> {
+    /// The normalised observed states s_i, `[B, |S|]`.
     pub s0: Tensor<T>,
+    /// The normalised previous states s_{i−1}, `[B, |S|]` (s_i at an episode start).
     pub prev: Tensor<T>,
+    /// The actions a_i..a_{i+Δ−1}, `[B, Δ, |A|]`, zeros past the window's end (not normalised).
     pub actions: Tensor<T>,
+    /// The normalised targets s_{i+1}..s_{i+Δ}, `[B, Δ, |S|]`.
     pub targets: Tensor<T>,
+    /// 1 at the valid positions and 0 past the window's end, `[B, Δ, |S|]`.
     pub mask: Tensor<T>,
     /// Valid positions per window.
     pub lengths: Vec<usize>,
@@ -369,8 +397,11 @@ pub fn view_input(view: &AgentView, action_dim: usize) -> (&[f32], &[f32]) {
 /// A trained belief: its config, the dataset's normaliser and the forecaster.
 #[derive(Clone, Debug)]
 pub struct Belief {
+    /// The model's shape (its `delay` Δ is the longest forecast it makes).
     pub cfg: BeliefConfig,
+    /// The training dataset's state statistics: the model reads and predicts normalised states.
     pub norm: Normaliser,
+    /// The forecaster.
     pub model: Forecaster,
 }
 
@@ -378,6 +409,8 @@ pub struct Belief {
 pub const BELIEF_FORMAT: &str = "delayrl-belief";
 
 impl Belief {
+    /// A freshly initialised belief of `cfg`'s shape seeded by `seed`; errors when `cfg` is out of
+    /// range ([`BeliefConfig::validate`]).
     pub fn new(cfg: BeliefConfig, norm: Normaliser, seed: u64) -> Result<Self, RlError> {
         cfg.validate()?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -547,8 +580,11 @@ impl Belief {
 pub struct TrainConfig {
     /// Gradient steps (an epoch of a 1M-transition dataset at batch 256 is ~3,900).
     pub steps: usize,
+    /// Windows per gradient step (default 256).
     pub batch_size: usize,
+    /// AdamW's learning rate (default 1e-4).
     pub lr: f64,
+    /// AdamW's decoupled weight decay (default 1e-4).
     pub weight_decay: f64,
     /// Held-out error every this many steps.
     pub eval_every: usize,
@@ -556,6 +592,7 @@ pub struct TrainConfig {
     pub holdout_every: usize,
     /// Held-out windows evaluated (a fixed sample).
     pub eval_windows: usize,
+    /// Seeds the initialisation, the batches, dropout and the held-out sample (default 0).
     pub seed: u64,
 }
 
@@ -578,10 +615,15 @@ impl Default for TrainConfig {
 /// overall, of the model and of the two model-free references.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ForecastError {
+    /// The training step the error was measured at.
     pub step: usize,
+    /// The model's MSE over every valid position and horizon.
     pub model: f64,
+    /// The MSE of zero-order hold, ŝ_{i+h} = s_i.
     pub zero_order_hold: f64,
+    /// The MSE of constant-velocity extrapolation, ŝ_{i+h} = s_i + h (s_i − s_{i−1}).
     pub constant_velocity: f64,
+    /// The model's MSE at each horizon h = 1..Δ (entry h − 1).
     pub model_by_horizon: Vec<f64>,
 }
 
@@ -714,7 +756,9 @@ pub fn train(
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BeliefFile {
+    /// The belief's shape (`[belief]`; its sizes are overwritten from the dataset).
     pub belief: BeliefConfig,
+    /// The training settings (`[train]`).
     pub train: TrainConfig,
 }
 

@@ -14,9 +14,13 @@ use rand::Rng;
 use super::direct::autoencoder;
 use super::{BeliefConfig, Windows};
 
+/// D-SAC's recursive forecaster (the module docs' equations): a one-step latent dynamics model
+/// unrolled along the actions.
 #[derive(Clone, Debug)]
 pub struct RecursiveForecaster<T: Float = f32> {
+    /// E, the bias-free state encoder s → latent (ẑ_0).
     pub encoder: Mlp<T>,
+    /// D, the bias-free decoder ẑ → ŝ.
     pub decoder: Mlp<T>,
     /// f(z, a) → z′.
     pub dynamics: Mlp<T>,
@@ -24,6 +28,7 @@ pub struct RecursiveForecaster<T: Float = f32> {
 impl_module!(RecursiveForecaster<T> { encoder, decoder, dynamics });
 
 impl<T: Float> RecursiveForecaster<T> {
+    /// A forecaster of `cfg`'s sizes: f is an MLP [z ; a] → `cfg.dynamics_hidden` → latent.
     pub fn new(cfg: &BeliefConfig, rng: &mut impl Rng) -> Self {
         let (encoder, decoder) = autoencoder(cfg, rng);
         let sizes: Vec<usize> = std::iter::once(cfg.latent + cfg.action_dim)
