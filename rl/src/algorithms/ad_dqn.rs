@@ -46,14 +46,21 @@ pub struct AdDqnConfig {
     pub aux_delay: usize,
     /// Hidden sizes of both Q-networks.
     pub hidden: Vec<usize>,
+    /// Adam's learning rate for both Q-networks (default 2.5e-4).
     pub lr: f64,
+    /// Adam's ε (default 1e-5).
     pub adam_eps: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// Transitions per update (default 128).
     pub batch_size: usize,
+    /// The TD penalty ℓ (default: the square).
     pub loss: TdLoss,
     /// Hard copies of both targets (the reference: every 500 steps).
     pub target: TargetUpdate,
+    /// Global gradient-norm clipping of each update (0, the default: off).
     pub max_grad_norm: f64,
+    /// ε of ε-greedy exploration (default: 1 → 0.05 linearly over 200,000 steps).
     pub epsilon: Epsilon,
 }
 
@@ -114,13 +121,18 @@ struct Stats {
     mean_q: f32,
 }
 
+/// The AD-DQN learner (the module docs' updates): the auxiliary-delay and the delayed Q-networks
+/// with their targets and optimisers.
 pub struct AdDqn {
+    /// The hyper-parameters it was built with.
     pub cfg: AdDqnConfig,
     /// Q^τ(x^τ, ·), the auxiliary task, and its target.
     pub aux_q: QNetwork,
+    /// The target copy Q̄^τ that both tasks bootstrap from.
     pub target_aux_q: QNetwork,
     /// Q^Δ(x, ·), the delayed task, and its target.
     pub q: QNetwork,
+    /// The target copy Q̄^Δ, which picks the main task's next action.
     pub target_q: QNetwork,
     aux_opt: Adam,
     opt: Adam,
@@ -129,6 +141,8 @@ pub struct AdDqn {
 }
 
 impl AdDqn {
+    /// A learner for an env of `dims` (a discrete action space and a constant delay Δ), seeded;
+    /// errors unless the action space is discrete and Δτ < Δ.
     pub fn for_env(dims: &EnvDims, cfg: AdDqnConfig, seed: u64) -> Result<Self, RlError> {
         let Space::Discrete(actions) = dims.space else {
             return Err(RlError::config(format!(
@@ -312,6 +326,7 @@ fn build(
     })
 }
 
+/// The registry entry `ad-dqn`.
 pub static AD_DQN: Algorithm = Algorithm {
     name: "ad-dqn",
     paper: "Wu et al. 2024, Boosting reinforcement learning with strongly delayed feedback through auxiliary short delays (AD-RL, ICML; algorithms.md §12.2)",

@@ -45,7 +45,10 @@ pub struct TabularLoopConfig {
     pub total_steps: u64,
     /// Greedy rollouts after every episode.
     pub eval_episodes: usize,
+    /// Seeds the episodes' env resets, the evaluations and the exploration RNG (default 1).
     pub seed: u64,
+    /// Act in training with the reference code's rule, which reads the privileged auxiliary view
+    /// x^τ (the protocol `ad-ql-auxiliary-acting`; default false, AD-QL only).
     pub privileged_acting: bool,
 }
 
@@ -76,8 +79,11 @@ impl Validate for TabularLoopConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AqlConfig {
+    /// η, the step size of the table update in (0, 1] (default 0.2).
     pub step_size: f64,
+    /// ε of ε-greedy exploration in training, in [0, 1] (default 0.1).
     pub epsilon: f64,
+    /// γ, the discount factor in [0, 1] (default 1).
     pub gamma: f64,
 }
 
@@ -117,7 +123,9 @@ pub struct AdQlConfig {
     pub aux_delay: Option<usize>,
     /// η.
     pub step_size: f64,
+    /// ε of ε-greedy exploration in training, in [0, 1] (default 0.1).
     pub epsilon: f64,
+    /// γ, the discount factor in [0, 1] (default 1, the AD-RL script's undiscounted return).
     pub gamma: f64,
 }
 
@@ -181,15 +189,18 @@ fn key(x: &[f32]) -> Vec<u32> {
 }
 
 impl QTable {
+    /// An empty table over `actions` actions.
     pub fn new(actions: usize) -> Self {
         QTable {
             actions,
             entries: BTreeMap::new(),
         }
     }
+    /// Q(x, a), 0 when x was never updated.
     pub fn get(&self, x: &[f32], a: usize) -> f64 {
         self.entries.get(&key(x)).map_or(0.0, |q| q[a])
     }
+    /// Q(x, ·), every action's value (zeros when x was never updated).
     pub fn values(&self, x: &[f32]) -> Vec<f64> {
         self.entries
             .get(&key(x))
@@ -210,6 +221,7 @@ impl QTable {
             _ => ties[0],
         }
     }
+    /// max_a Q(x, a) (0 when x was never updated).
     pub fn max(&self, x: &[f32]) -> f64 {
         self.values(x).into_iter().fold(f64::NEG_INFINITY, f64::max)
     }
@@ -217,6 +229,7 @@ impl QTable {
     pub fn len(&self) -> usize {
         self.entries.len()
     }
+    /// True before any entry has been updated.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
@@ -225,6 +238,7 @@ impl QTable {
 /// The tables and their update rule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdQl {
+    /// The step size, ε, γ and Δτ the tables learn with.
     pub cfg: AdQlConfig,
     /// Q^Δ(x, ·), the delayed task.
     pub q: QTable,
@@ -292,6 +306,9 @@ pub struct TabularRun {
 }
 
 impl TabularRun {
+    /// A run of AD-QL (`agent.aux_delay` set) or A-QL (unset) on `spec`'s env with empty tables;
+    /// errors unless the action space is discrete, Δτ < Δ, and privileged acting comes with an
+    /// auxiliary table.
     pub fn new(spec: &EnvSpec, cfg: TabularLoopConfig, agent: AdQlConfig) -> Result<Self, RlError> {
         let mut delay = spec.delay.clone();
         if let Some(tau) = agent.aux_delay {
@@ -334,6 +351,7 @@ impl TabularRun {
         })
     }
 
+    /// The tables learned so far.
     pub fn learner(&self) -> &AdQl {
         &self.state.learner
     }
@@ -481,6 +499,7 @@ fn build_aql(
     Ok(Box::new(TabularRun::new(spec, cfg, agent.tables())?))
 }
 
+/// The registry entry `ad-ql`.
 pub static AD_QL: Algorithm = Algorithm {
     name: "ad-ql",
     paper: "Wu et al. 2024, Boosting reinforcement learning with strongly delayed feedback through auxiliary short delays (AD-RL, ICML; algorithms.md §12.1)",
@@ -492,6 +511,7 @@ pub static AD_QL: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `a-ql`, AD-QL's baseline without the auxiliary table.
 pub static A_QL: Algorithm = Algorithm {
     name: "a-ql",
     paper: "the tabular baseline of AD-RL (Wu et al. 2024; algorithms.md §12.1): Q-learning on the augmented state",

@@ -55,18 +55,29 @@ use crate::trainer::{EnvDims, OffPolicyConfig};
 pub struct AdSacConfig {
     /// Δτ < Δ (0 in deterministic envs; sweep {0, Δ/5, Δ/2} in stochastic ones).
     pub aux_delay: usize,
+    /// Hidden sizes of every actor and critic (default `[256, 256]`, SAC's).
     pub hidden: Vec<usize>,
+    /// Adam's learning rate for both actors (default 3e-4).
     pub actor_lr: f64,
+    /// Adam's learning rate for the auxiliary critics (default 1e-3).
     pub critic_lr: f64,
+    /// Adam's learning rate for both log α (default 1e-3).
     pub alpha_lr: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// τ of the Polyak update of the auxiliary target critics, in (0, 1] (default 0.005).
     pub tau: f64,
+    /// Transitions per update (default 256).
     pub batch_size: usize,
     /// Actor steps: `policy_frequency` of them every `policy_frequency` updates.
     pub policy_frequency: u64,
+    /// Learn both temperatures α^τ and α^Δ (true, the default) or keep them at `initial_alpha`.
     pub autotune: bool,
+    /// The starting value of both temperatures (default 1).
     pub initial_alpha: f64,
+    /// How the actors' raw log-std is bounded (default CleanRL's squash onto [−5, 2]).
     pub log_std: LogStd,
+    /// Weight initialisation of every layer (default PyTorch's).
     pub init: Init,
     /// Evaluate with a sampled action, as the reference code does (§20 #14).
     pub sampled_evaluation: bool,
@@ -122,16 +133,24 @@ struct Stats {
     actor_loss: Option<f32>,
 }
 
+/// The AD-SAC learner (the module docs' updates): the auxiliary SAC on x^τ and the critic-less
+/// delayed actor on x.
 pub struct AdSac {
+    /// The hyper-parameters it was built with.
     pub cfg: AdSacConfig,
     /// π^τ(a|x^τ), Q^τ(x^τ, a) and its target: the auxiliary SAC.
     pub aux_actor: GaussianActor,
+    /// Q^τ_1, Q^τ_2 on (x^τ, a): the only critics, which both actors improve against.
     pub aux_critic: TwinCritic,
+    /// Q̄^τ, the Polyak-averaged copy the target bootstraps from.
     pub target_aux_critic: TwinCritic,
+    /// α^τ, the auxiliary actor's temperature.
     pub aux_temperature: Temperature,
     /// π^Δ(a|x), the delayed policy (no critic of its own).
     pub actor: GaussianActor,
+    /// α^Δ, the delayed actor's temperature.
     pub temperature: Temperature,
+    /// The tanh squashing onto the action box, shared by both actors.
     pub head: TanhGaussian,
     aux_actor_opt: Adam,
     critic_opt: Adam,
@@ -140,6 +159,8 @@ pub struct AdSac {
 }
 
 impl AdSac {
+    /// A learner for an env of `dims` (a bounded action box, a constant delay Δ), seeded; errors
+    /// unless Δτ < Δ.
     pub fn for_env(dims: &EnvDims, cfg: AdSacConfig, seed: u64) -> Result<Self, RlError> {
         let (low, high) = SacConfig::action_box(dims, "AD-SAC")?;
         let delta = dims.layout.actions_in_view();
@@ -397,6 +418,7 @@ fn build(
     })
 }
 
+/// The registry entry `ad-sac`.
 pub static AD_SAC: Algorithm = Algorithm {
     name: "ad-sac",
     paper: "Wu et al. 2024, Boosting reinforcement learning with strongly delayed feedback through auxiliary short delays (AD-RL, ICML; algorithms.md §12.3)",

@@ -32,19 +32,28 @@ use crate::trainer::EnvDims;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
+    /// Hidden sizes of the actor's trunk and of each critic (default `[256, 256]`).
     pub hidden: Vec<usize>,
+    /// Adam's learning rate for the actor (default 3e-4).
     pub actor_lr: f64,
+    /// Adam's learning rate for the twin critics (default 1e-3).
     pub critic_lr: f64,
+    /// Adam's learning rate for log α (default 1e-3).
     pub alpha_lr: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// τ of the Polyak target update θ̄ ← τθ + (1 − τ)θ̄, in (0, 1] (default 0.005).
     pub tau: f64,
+    /// Transitions per update (default 256).
     pub batch_size: usize,
     /// Actor and α: `policy_frequency` steps after every `policy_frequency`-th update
     /// (CleanRL's "policy frequency"; it counts updates, not env steps).
     pub policy_frequency: u64,
     /// Learn α (true) or keep it at `initial_alpha`.
     pub autotune: bool,
+    /// α's starting value, positive (default 1).
     pub initial_alpha: f64,
+    /// How the actor's raw log-std is bounded (default CleanRL's tanh squash onto [−5, 2]).
     pub log_std: LogStd,
     /// Weight initialisation of every layer (PyTorch's default; BPQL: orthogonal).
     pub init: Init,
@@ -123,10 +132,13 @@ impl SacConfig {
 
 /// SAC on the agent's view: the SAC core with the view for actor and critics alike.
 pub struct Sac {
+    /// The SAC core, built with the view's width for both actor and critic inputs.
     pub core: SacCore,
 }
 
 impl Sac {
+    /// A SAC learner on `input`-wide views with the action box `low`..`high` (one bound per action
+    /// dimension).
     pub fn new(
         input: usize,
         low: &[f64],
@@ -146,6 +158,7 @@ impl Sac {
         Ok(Sac::new(dims.view_dim, &low, &high, cfg, &mut rng))
     }
 
+    /// α, the current entropy weight.
     pub fn alpha(&self) -> f32 {
         self.core.alpha()
     }
@@ -257,6 +270,7 @@ fn build(
 use crate::registry::{ALL_DELAYS, Actions, Algorithm, resolve_typed};
 use crate::trainer::OffPolicyConfig;
 
+/// The registry entry `sac`.
 pub static SAC: Algorithm = Algorithm {
     name: "sac",
     paper: "Haarnoja et al. 2018, Soft actor-critic (CleanRL form; algorithms.md §4)",
@@ -268,6 +282,8 @@ pub static SAC: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `a-sac`: the same learner, named for its role as the augmented-state baseline
+/// under a delay.
 pub static A_SAC: Algorithm = Algorithm {
     name: "a-sac",
     paper: "the augmented-state baseline of the delayed-RL literature (AD-RL, VDPO; algorithms.md §8)",
