@@ -24,8 +24,12 @@ pub type Outcomes = Vec<(f64, usize, f64, bool)>;
 /// A finite MDP with two actions: `step(s, a)` lists its outcomes; terminal states have no
 /// transitions of their own.
 pub struct FiniteMdp {
+    /// The number of states, numbered 0..`states`.
     pub states: usize,
+    /// The initial-state distribution as (probability, state) pairs.
     pub initial: Vec<(f64, usize)>,
+    /// The dynamics: `step(s, a)` gives the outcomes of action a ∈ {0, 1} in state s (empty for a
+    /// terminal state).
     pub step: Box<dyn Fn(usize, usize) -> Outcomes>,
 }
 
@@ -65,7 +69,9 @@ impl FiniteMdp {
 /// the highest bit) and the two actions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DelayedQ {
+    /// δ, the delay of the MDP this Q is over (the number of action bits in x).
     pub delay: usize,
+    /// Q(x, ·) for both actions, indexed by [`DelayedQ::index`].
     pub q: Vec<[f64; 2]>,
 }
 
@@ -76,9 +82,12 @@ impl DelayedQ {
             q: vec![[0.0; 2]; mdp.states << delay],
         }
     }
+    /// The table index of x = (s, actions), `actions` holding the δ queued actions as bits (oldest
+    /// in the highest bit).
     pub fn index(&self, s: usize, actions: usize) -> usize {
         (s << self.delay) | actions
     }
+    /// Q(x, ·) for both actions at x = (s, actions).
     pub fn get(&self, s: usize, actions: usize) -> [f64; 2] {
         self.q[self.index(s, actions)]
     }

@@ -83,6 +83,8 @@ impl Variant {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ArsConfig {
+    /// Which of the paper's four versions (default V2-t, normalised with the top b directions);
+    /// TOML `"v1"`, `"v1-t"`, `"v2"` or `"v2-t"`.
     pub variant: Variant,
     /// α.
     pub step_size: f64,
@@ -174,6 +176,7 @@ pub struct ArsLoopConfig {
     pub eval_every: u64,
     /// Rollouts per evaluation (the paper: 100).
     pub eval_episodes: usize,
+    /// Seeds the noise table, the direction offsets and every rollout's env seed (default 1).
     pub seed: u64,
 }
 
@@ -203,13 +206,16 @@ impl Validate for ArsLoopConfig {
 /// sets merge exactly with Chan et al.'s formula).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StateStats {
+    /// The number of states merged in.
     pub count: u64,
+    /// Per-component mean μ of the states.
     pub mean: Vec<f64>,
     /// Σ (x − mean)², per component.
     pub m2: Vec<f64>,
 }
 
 impl StateStats {
+    /// Empty statistics (no states seen) for states of `dim` components.
     pub fn new(dim: usize) -> Self {
         StateStats {
             count: 0,
@@ -217,6 +223,7 @@ impl StateStats {
             m2: vec![0.0; dim],
         }
     }
+    /// Adds one state x to the statistics (Welford's update).
     pub fn push(&mut self, x: &[f32]) {
         self.count += 1;
         let n = self.count as f64;
@@ -226,6 +233,7 @@ impl StateStats {
             *s += d * (f64::from(x) - *m);
         }
     }
+    /// Merges another set's statistics into this one exactly (Chan et al.'s parallel formula).
     pub fn merge(&mut self, other: &StateStats) {
         if other.count == 0 {
             return;
@@ -261,10 +269,16 @@ impl StateStats {
 /// π_M: a = clip(M · diag(w)(x − μ)), M row-major |A| × |x| (V1: μ = 0, w = 1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinearPolicy {
+    /// M, row-major |A| × |x|.
     pub m: Vec<f64>,
+    /// μ, subtracted from x (zeros for V1).
     pub mean: Vec<f64>,
+    /// diag(Σ)^(-1/2) as one weight per component (ones for V1; 0 for a component of variance below
+    /// 1e-8).
     pub inv_std: Vec<f64>,
+    /// The action box's lower bounds, one per action dimension (the action is clipped to them).
     pub low: Vec<f64>,
+    /// The action box's upper bounds, one per action dimension.
     pub high: Vec<f64>,
 }
 
@@ -370,6 +384,8 @@ pub struct Ars {
 }
 
 impl Ars {
+    /// An ARS run on `spec`'s env (its delay layer included), M = 0; errors on a discrete action
+    /// space or when a direction |A| × |x| does not fit into the noise table.
     pub fn new(spec: &EnvSpec, loop_cfg: ArsLoopConfig, cfg: ArsConfig) -> Result<Self, RlError> {
         let dims = agent_dims(spec)?;
         let (low, high) = match dims.space {
@@ -626,6 +642,7 @@ fn build(
     Ok(Box::new(Ars::new(spec, loop_cfg, cfg)?))
 }
 
+/// The registry entry `ars`.
 pub static ARS: Algorithm = Algorithm {
     name: "ars",
     paper: "Mania, Guy & Recht 2018, Simple random search of static linear policies is competitive for reinforcement learning (NeurIPS; algorithms.md §7)",

@@ -27,11 +27,16 @@ use crate::registry::Validate;
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
 
+/// Behaviour cloning's settings (`[agent]` of `bc`, `aug-bc`, `belief-bc`); defaults: CORL's
+/// any_percent_bc.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BcConfig {
+    /// Hidden sizes of the actor MLP (default `[256, 256]`).
     pub hidden: Vec<usize>,
+    /// Adam's learning rate (default 3e-4).
     pub lr: f64,
+    /// Dataset transitions per update (default 256).
     pub batch_size: usize,
     /// Unused by the loss; the replay's n-step discount needs one.
     pub gamma: f64,
@@ -95,10 +100,17 @@ pub fn bc_loss<'a, T: Float>(
     g.mean(d2)
 }
 
+/// The behaviour-cloning learner: the deterministic actor c · tanh(MLP(x)) + b on the offline input
+/// x.
 pub struct Bc {
+    /// The hyper-parameters it was built with.
     pub cfg: BcConfig,
+    /// What the actor reads (state, augmented state or belief forecast) and its normaliser.
     pub input: Input,
+    /// The MLP x → `hidden` → |A| with ReLU hidden layers and a tanh output, before the scale c and
+    /// centre b.
     pub actor: Mlp,
+    /// Adam on the actor.
     pub opt: Adam,
     scale: Vec<f64>,
     bias: Vec<f64>,
@@ -106,6 +118,8 @@ pub struct Bc {
 }
 
 impl Bc {
+    /// A learner for an env of `dims` (a bounded action box) reading `input`, seeded; errors on an
+    /// action space that is not a bounded box.
     pub fn new(dims: &EnvDims, cfg: BcConfig, input: Input, seed: u64) -> Result<Self, RlError> {
         let (low, high) = crate::algorithms::sac::SacConfig::action_box(dims, "bc")?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
