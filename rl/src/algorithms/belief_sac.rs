@@ -37,6 +37,8 @@ use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, resolve_typed};
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::{EnvDims, OffPolicyConfig};
 
+/// SAC on a frozen belief (DFBT-SAC with a transformer belief, D-SAC with a recursive one; the
+/// module docs' updates).
 pub struct BeliefSac {
     /// The frozen belief b(x) → ŝ_t.
     pub belief: Belief,
@@ -48,6 +50,8 @@ pub struct BeliefSac {
 }
 
 impl BeliefSac {
+    /// A learner for an env of `dims` (a bounded action box) on `belief`, seeded: actor and critics
+    /// both read |S| values (the forecast ŝ and the true s).
     pub fn for_env(
         dims: &EnvDims,
         cfg: SacConfig,
@@ -244,6 +248,7 @@ fn build_dsac(
     build_with(spec, trainer, agent, BeliefKind::Recursive, "d-sac")
 }
 
+/// The registry entry `dfbt-sac` (a transformer belief in `agent.belief`).
 pub static DFBT_SAC: Algorithm = Algorithm {
     name: "dfbt-sac",
     paper: "Zhan et al., directly forecasting belief transformer + SAC (algorithms.md §14)",
@@ -255,6 +260,7 @@ pub static DFBT_SAC: Algorithm = Algorithm {
     build: build_dfbt,
 };
 
+/// The registry entry `d-sac` (a recursive belief in `agent.belief`).
 pub static D_SAC: Algorithm = Algorithm {
     name: "d-sac",
     paper: "the recursive-forecast belief baseline of the DFBT comparison (algorithms.md §16)",

@@ -46,6 +46,8 @@ struct Stats {
     actor_loss: f32,
 }
 
+/// The BPQL learner (the module docs' update): the actor on the augmented state x, the β-critic on
+/// the true state s.
 pub struct Bpql {
     /// BPQL's settings have SAC's shape (rl/presets/bpql/default.toml gives BPQL's values).
     pub cfg: SacConfig,
@@ -53,8 +55,11 @@ pub struct Bpql {
     pub actor: GaussianActor,
     /// Q_β(s, a) on the true state, and its target.
     pub beta_critic: TwinCritic,
+    /// Q̄_β, the Polyak-averaged copy the target bootstraps from.
     pub target_beta_critic: TwinCritic,
+    /// α and its optimiser.
     pub temperature: Temperature,
+    /// The tanh squashing onto the action box and the log-std bound.
     pub head: TanhGaussian,
     actor_opt: Adam,
     critic_opt: Adam,
@@ -62,6 +67,8 @@ pub struct Bpql {
 }
 
 impl Bpql {
+    /// A learner for an env of `dims` (a bounded action box), seeded: the actor reads the view, the
+    /// β-critic the true state.
     pub fn for_env(dims: &EnvDims, cfg: SacConfig, seed: u64) -> Result<Self, RlError> {
         let (low, high) = SacConfig::action_box(dims, "BPQL")?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -239,6 +246,7 @@ fn build(
     })
 }
 
+/// The registry entry `bpql`.
 pub static BPQL: Algorithm = Algorithm {
     name: "bpql",
     paper: "Kim et al. 2023, Belief projection-based reinforcement learning for environments with delayed feedback (NeurIPS; algorithms.md §11)",

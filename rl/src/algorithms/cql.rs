@@ -50,13 +50,20 @@ use crate::registry::Validate;
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
 
+/// CQL's settings (`[agent]` of `cql`, `aug-cql`, `belief-cql`, and DT-CORL's `[agent.cql]`);
+/// defaults: algorithms.md §15's table (CORL's locomotion settings).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CqlConfig {
+    /// Hidden sizes of the actor's trunk (default `[256, 256, 256]`).
     pub actor_hidden: Vec<usize>,
+    /// Hidden sizes of each critic (default `[256, 256, 256]`).
     pub critic_hidden: Vec<usize>,
+    /// Adam's learning rate for the actor (default 3e-5).
     pub actor_lr: f64,
+    /// Adam's learning rate for the twin critics (default 3e-4).
     pub critic_lr: f64,
+    /// Adam's learning rate for log α (default 3e-5).
     pub alpha_lr: f64,
     /// α_cql, the penalty's weight.
     pub cql_alpha: f64,
@@ -68,9 +75,13 @@ pub struct CqlConfig {
     pub backup_entropy: bool,
     /// Learn α (off: α stays `initial_alpha`).
     pub autotune: bool,
+    /// α's starting value, positive (default 1).
     pub initial_alpha: f64,
+    /// τ of the Polyak target update θ̄ ← τθ + (1 − τ)θ̄, in [0, 1] (default 5e-3).
     pub tau: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// Dataset transitions per update (default 256).
     pub batch_size: usize,
 }
 
@@ -186,8 +197,13 @@ pub fn cql_critic_loss<'a, T: Float>(
 /// The out-of-data samples of a batch (all without a tape): each state repeated 3n times,
 /// its n uniform, n current-policy and n next-policy actions, and their log-densities.
 pub struct OodSamples {
+    /// Each state repeated 3n times, `[B·3n, d]`.
     pub x_rep: Tensor,
+    /// Per state, its n uniform, n current-policy and n next-policy actions in that order,
+    /// `[B·3n, |A|]`.
     pub actions: Tensor,
+    /// The log-density of each sample under its proposal (log p_U, log π(ã|x), log π(ã'|x')),
+    /// `[B·3n, 1]`, subtracted from Q before the log-sum-exp.
     pub corrections: Tensor,
 }
 
@@ -249,20 +265,31 @@ pub fn ood_samples(
 /// The CQL-SAC networks and update (the module docs' steps), on inputs chosen by the caller
 /// (DT-CORL's v1 runs it on mixed real and belief batches).
 pub struct CqlCore {
+    /// The hyper-parameters it was built with.
     pub cfg: CqlConfig,
+    /// The tanh-Gaussian policy π(·|x) (PyTorch-default init).
     pub actor: GaussianActor,
+    /// The twin critics Q_1, Q_2 on (x, a) (orthogonal init, gain √2).
     pub critic: TwinCritic,
+    /// Q̄_1, Q̄_2: the Polyak-averaged copies the target bootstraps from.
     pub target_critic: TwinCritic,
+    /// α and its optimiser.
     pub temperature: Temperature,
+    /// The tanh squashing onto the action box; log-std clamped to [−20, 2].
     pub head: TanhGaussian,
+    /// Adam on the actor (learning rate `cfg.actor_lr`).
     pub actor_opt: Adam,
+    /// Adam on both critics (learning rate `cfg.critic_lr`).
     pub critic_opt: Adam,
+    /// The action box's lower bounds, one per action dimension (the uniform proposal's support).
     pub low: Vec<f64>,
+    /// The action box's upper bounds, one per action dimension.
     pub high: Vec<f64>,
     last: Vec<(&'static str, f64)>,
 }
 
 impl CqlCore {
+    /// A core on `input`-wide inputs with the action box `low`..`high`.
     pub fn new(
         input: usize,
         low: &[f64],
@@ -390,10 +417,14 @@ impl CqlCore {
         crate::common::sac::act(&self.actor, &self.head, x, explore, rng)
     }
 
+    /// The latest update's `critic_loss`, `cql_penalty`, `mean_q`, `actor_loss` and `alpha` (empty
+    /// before the first).
     pub fn metrics(&self) -> Vec<(&'static str, f64)> {
         self.last.clone()
     }
 
+    /// Writes the networks and optimisers into `dir`, their names prefixed by `prefix`
+    /// ([`SacNets`]'s files).
     pub fn save(&self, dir: &Path, prefix: &str) -> Result<(), RlError> {
         SacNets {
             actor: &self.actor,
@@ -406,6 +437,7 @@ impl CqlCore {
         .save(dir, prefix)
     }
 
+    /// Reads what [`CqlCore::save`] wrote under `prefix`, checking every name and shape.
     pub fn load(&mut self, dir: &Path, prefix: &str) -> Result<(), RlError> {
         SacNetsMut {
             actor: &mut self.actor,
@@ -426,11 +458,15 @@ impl CqlCore {
 
 /// CQL on one input (`cql`, `aug-cql`, `belief-cql`).
 pub struct Cql {
+    /// What the networks read (state, augmented state or belief forecast) and its normaliser.
     pub input: Input,
+    /// The CQL-SAC networks and update.
     pub core: CqlCore,
 }
 
 impl Cql {
+    /// A learner for an env of `dims` (a bounded action box) reading `input`, seeded; errors on an
+    /// action space that is not a bounded box.
     pub fn new(dims: &EnvDims, cfg: CqlConfig, input: Input, seed: u64) -> Result<Self, RlError> {
         let (low, high) = crate::algorithms::sac::SacConfig::action_box(dims, "cql")?;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
