@@ -50,10 +50,15 @@ use crate::trainer::{EnvDims, OffPolicyConfig};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DcacConfig {
+    /// Hidden sizes of the actor's trunk and of each value network (default `[256, 256]`).
     pub hidden: Vec<usize>,
+    /// Adam's learning rate for the joint actor-critic step (default 3e-4).
     pub lr: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// τ of the Polyak update of the target value networks, in (0, 1] (default 0.005).
     pub tau: f64,
+    /// Windows per update (default 128).
     pub batch_size: usize,
     /// c_r: rewards are scaled by this in the value target.
     pub reward_scale: f64,
@@ -61,7 +66,9 @@ pub struct DcacConfig {
     pub entropy_scale: f64,
     /// λ in L = λ L_π + (1 − λ) L_V.
     pub loss_mix: f64,
+    /// How the actor's raw log-std is bounded (default: clamped to [−20, 2]).
     pub log_std: LogStd,
+    /// Weight initialisation of every layer (default PyTorch's).
     pub init: Init,
 }
 
@@ -116,12 +123,15 @@ impl Validate for DcacConfig {
 /// Twin state-value networks V_{1,2}(x).
 #[derive(Clone, Debug)]
 pub struct ValueCritic<T: Float = f32> {
+    /// The first value network, an MLP x → `hidden` → 1 (ReLU hidden layers).
     pub v1: Mlp<T>,
+    /// The second value network, of the same shape and independently initialised.
     pub v2: Mlp<T>,
 }
 impl_module!(ValueCritic<T> { v1, v2 });
 
 impl<T: Float> ValueCritic<T> {
+    /// Two value networks on `input` features with hidden sizes `hidden`, initialised by `init`.
     pub fn new(input: usize, hidden: &[usize], init: Init, rng: &mut impl rand::Rng) -> Self {
         let sizes: Vec<usize> = std::iter::once(input)
             .chain(hidden.iter().copied())
@@ -142,7 +152,9 @@ impl<T: Float> ValueCritic<T> {
 /// What one DC/AC update is made of: the actor and the critics, stepped by one optimiser.
 #[derive(Clone, Debug)]
 pub struct DcacModel<T: Float = f32> {
+    /// The tanh-Gaussian policy π(a|x).
     pub actor: GaussianActor<T>,
+    /// The twin value critics V_{1,2}(x).
     pub critic: ValueCritic<T>,
 }
 impl_module!(DcacModel<T> { actor, critic });
@@ -150,9 +162,13 @@ impl_module!(DcacModel<T> { actor, critic });
 /// Where the pieces of a view sit: the state, the K actions, the delay one-hots.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewParts {
+    /// |S|, the width of the state part at the front of the view.
     pub state: usize,
+    /// K, the number of action slots after the state (oldest first).
     pub actions: usize,
+    /// |A|, the width of one action slot.
     pub action_dim: usize,
+    /// The width of the delay one-hots at the end of the view (0 under constant delays).
     pub extra: usize,
 }
 
@@ -291,10 +307,16 @@ struct Stats {
     mean_horizon: f32,
 }
 
+/// The DC/AC learner (the module docs' update): actor and value critics with one optimiser, and the
+/// target critics.
 pub struct Dcac {
+    /// The hyper-parameters it was built with.
     pub cfg: DcacConfig,
+    /// The actor and the critics, stepped together.
     pub model: DcacModel,
+    /// V̄_{1,2}, the Polyak-averaged copies the value target bootstraps from.
     pub target_critic: ValueCritic,
+    /// The tanh squashing onto the action box and the log-std bound.
     pub head: TanhGaussian,
     opt: Adam,
     parts: ViewParts,
@@ -302,6 +324,7 @@ pub struct Dcac {
 }
 
 impl Dcac {
+    /// A learner for an env of `dims` (a bounded action box, a total delay of at least 1), seeded.
     pub fn for_env(dims: &EnvDims, cfg: DcacConfig, seed: u64) -> Result<Self, RlError> {
         let (low, high) = crate::algorithms::sac::SacConfig::action_box(dims, "DC/AC")?;
         let k = dims.layout.actions_in_view();
@@ -454,6 +477,7 @@ fn build(
     })
 }
 
+/// The registry entry `dcac`.
 pub static DCAC: Algorithm = Algorithm {
     name: "dcac",
     paper: "Bouteiller, Ramstedt et al. 2021, Reinforcement learning with random delays (DC/AC, ICLR; algorithms.md §9)",

@@ -51,22 +51,35 @@ use crate::trainer::agent_dims;
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Expert {
     /// Train SAC (its preset for the env) on the undelayed env for `steps` steps first.
-    Train { steps: u64 },
+    Train {
+        /// Env steps of the expert's SAC training (≥ 1).
+        steps: u64,
+    },
     /// A finished `delayrl train --algo sac` run folder of the same env, undelayed.
-    Run { path: PathBuf },
+    Run {
+        /// The run folder (`delayrl train`'s output directory).
+        path: PathBuf,
+    },
 }
 
 /// The β routine: the probability of executing the expert's action in each round.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BetaRoutine {
+    /// β = 1 in round 1, 0 afterwards (DIDA's default).
     Default,
+    /// β falling linearly from 1 in the first round to 0 in the last (1 throughout with a single
+    /// round).
     Linear,
+    /// β = 1 in every round: behaviour cloning of the expert.
     Bc,
+    /// The default routine, with round 1 labelled from the delayed observation instead of the true
+    /// state (the "no undelayed data" ablation).
     NoUndelayed,
 }
 
 impl BetaRoutine {
+    /// β_k of round `round` (0-based) out of `rounds`.
     pub fn beta(self, round: usize, rounds: usize) -> f64 {
         match self {
             BetaRoutine::Default | BetaRoutine::NoUndelayed => {
@@ -88,9 +101,13 @@ impl BetaRoutine {
 pub struct DaggerConfig {
     /// Env steps of data collection, `steps_per_round` per round.
     pub total_steps: u64,
+    /// Env steps collected per DAgger round (default 1,000).
     pub steps_per_round: u64,
+    /// The longest trajectory of a collection, in env steps (default 250).
     pub trajectory_length: usize,
+    /// Delayed-env rollouts of π_θ after each round (default 10).
     pub eval_episodes: usize,
+    /// Seeds the collection episodes, the evaluations, the label noise and the fits (default 1).
     pub seed: u64,
     /// Let the expert act on the true state during collection (β_k > 0 needs it).
     pub privileged_acting: bool,
@@ -136,18 +153,24 @@ impl Validate for DaggerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DidaConfig {
+    /// Where the delay-free expert comes from (default: train SAC for 20,000 steps first).
     pub expert: Expert,
+    /// The β routine (default `default`: the expert acts in round 1 only).
     pub beta: BetaRoutine,
     /// σ of the Gaussian noise added to the expert's labels.
     pub label_noise: f64,
     /// The expert's actions are samples of its policy (the reference code) instead of its
     /// mean action.
     pub stochastic_expert: bool,
+    /// Hidden sizes of π_θ's MLP (ReLU, linear output; default `[100, 100]`).
     pub hidden: Vec<usize>,
+    /// RMSprop's learning rate (default 1e-3).
     pub lr: f64,
     /// RMSprop's smoothing α.
     pub decay: f64,
+    /// RMSprop's ε (default 1e-10).
     pub eps: f64,
+    /// (x, label) pairs per gradient step (default 32).
     pub batch_size: usize,
     /// Shuffled passes over the aggregated dataset after each round (the code makes one).
     pub epochs: usize,
@@ -209,6 +232,7 @@ pub fn l1_loss<'a, T: Float>(g: &mut Graph<'a, T>, policy: &'a Mlp<T>, x: Var, l
 /// The delayed policy: π_θ(x) an MLP with a linear output (actions outside the box are the
 /// env's to clip).
 pub struct DelayedPolicy {
+    /// π_θ: the MLP from the augmented state to the action (ReLU hidden layers, linear output).
     pub net: Mlp,
 }
 
@@ -251,6 +275,9 @@ pub struct Dida {
 }
 
 impl Dida {
+    /// A DIDA run on `spec`'s delayed env, seeded by `loop_cfg.seed`; errors on a discrete action
+    /// space, when the β routine executes the expert without `privileged_acting`, or when
+    /// `Expert::Run`'s folder does not hold a fitting SAC run.
     pub fn new(spec: &EnvSpec, loop_cfg: DaggerConfig, cfg: DidaConfig) -> Result<Self, RlError> {
         let dims = agent_dims(spec)?;
         let Space::Box { low, .. } = &dims.space else {
@@ -669,6 +696,7 @@ fn build(
     Ok(Box::new(Dida::new(spec, loop_cfg, cfg)?))
 }
 
+/// The registry entry `dida`.
 pub static DIDA: Algorithm = Algorithm {
     name: "dida",
     paper: "Liotet et al. 2022, Delayed reinforcement learning by imitation (DIDA, ICML; algorithms.md §10)",
