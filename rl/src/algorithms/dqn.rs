@@ -37,12 +37,17 @@ use crate::trainer::EnvDims;
 pub struct DqnConfig {
     /// Hidden layer sizes of the Q-network.
     pub hidden: Vec<usize>,
+    /// Adam's learning rate (default 5e-4).
     pub lr: f64,
     /// Adam's ε (CleanRL's DQN and AD-DQN use 1e-5; PyTorch's default 1e-8).
     pub adam_eps: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// Transitions per update (default 128).
     pub batch_size: usize,
+    /// The TD penalty ℓ (default Huber).
     pub loss: TdLoss,
+    /// How the target network follows (default: a hard copy every 500 env steps).
     pub target: TargetUpdate,
     /// Double DQN target.
     pub double: bool,
@@ -50,6 +55,7 @@ pub struct DqnConfig {
     pub dueling: bool,
     /// Global gradient-norm clip (0: off).
     pub max_grad_norm: f64,
+    /// ε of ε-greedy exploration (default: 1 → 0.05 linearly over 10,000 steps).
     pub epsilon: Epsilon,
 }
 
@@ -109,16 +115,25 @@ struct Stats {
     mean_q: f32,
 }
 
+/// The DQN learner (DQN, Double DQN, A-DQN; the module docs' update): the online and target
+/// Q-networks and their optimiser.
 pub struct Dqn {
+    /// The hyper-parameters it was built with.
     pub cfg: DqnConfig,
+    /// Q_θ(x, ·), the online network.
     pub q: QNetwork,
+    /// Q̄(x, ·), the target network.
     pub target_q: QNetwork,
+    /// Adam on the online network.
     pub opt: Adam,
+    /// The number of discrete actions.
     pub actions: usize,
     last: Stats,
 }
 
 impl Dqn {
+    /// A learner on `input`-wide views with `actions` discrete actions; the target starts as a copy
+    /// of the online network.
     pub fn new(input: usize, actions: usize, cfg: DqnConfig, rng: &mut impl rand::Rng) -> Self {
         let q = QNetwork::new(input, actions, &cfg.hidden, cfg.dueling, rng);
         let target_q = q.clone();
@@ -283,6 +298,7 @@ fn build(
 use crate::registry::{ALL_DELAYS, Actions, Algorithm, resolve_typed};
 use crate::trainer::OffPolicyConfig;
 
+/// The registry entry `dqn`.
 pub static DQN: Algorithm = Algorithm {
     name: "dqn",
     paper: "Mnih et al. 2015, Human-level control through deep reinforcement learning (algorithms.md §1)",
@@ -294,6 +310,8 @@ pub static DQN: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `ddqn`: the same learner, whose Double DQN target comes from `double = true`
+/// (set by its presets).
 pub static DDQN: Algorithm = Algorithm {
     name: "ddqn",
     paper: "van Hasselt et al. 2016, Deep reinforcement learning with double Q-learning (algorithms.md §2)",
@@ -305,6 +323,8 @@ pub static DDQN: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `a-dqn`: the same learner, named for its role as the augmented-state baseline
+/// under a delay.
 pub static A_DQN: Algorithm = Algorithm {
     name: "a-dqn",
     paper: "the augmented-state baseline of Wu et al. 2024, Boosting RL with strongly delayed feedback through auxiliary short delays (AD-RL; algorithms.md §8, §12.2)",

@@ -69,6 +69,8 @@ use crate::registry::{Actions, Algorithm, CONSTANT_DELAYED, Validate};
 use crate::replay::{ActionCoding, Batch, Columns, Replay};
 use crate::trainer::EnvDims;
 
+/// DT-CORL's settings (`[agent]` of `dtcorl`, plus `belief`, the model file); the module docs
+/// describe both variants.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DtCorlConfig {
@@ -98,7 +100,9 @@ pub struct DtCorlConfig {
     pub belief_steps: usize,
     /// ... until this update (then the belief is frozen).
     pub belief_train_until: u64,
+    /// Adam's learning rate for the belief's own training (default 3e-4).
     pub belief_lr: f64,
+    /// Dataset windows per belief step (default 256).
     pub belief_batch: usize,
     /// Every this-th episode of the dataset is held out: the belief's error is measured
     /// there (the `belief_mse` metric) and it never trains on them.
@@ -181,19 +185,26 @@ impl Validate for DtCorlConfig {
 /// statistics), a ring of at most `capacity` rows.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Pool {
+    /// The states ŝ_i, row-major `[len, |S|]`.
     pub states: Vec<f32>,
+    /// The actions a_i, row-major `[len, |A|]`.
     pub actions: Vec<f32>,
+    /// The rewards r_i, one per row.
     pub rewards: Vec<f32>,
+    /// The next states ŝ_{i+1}, row-major `[len, |S|]`.
     pub next_states: Vec<f32>,
+    /// Whether the row's step ended its episode (terminal).
     pub dones: Vec<bool>,
     /// Where the next row goes once full.
     next: usize,
 }
 
 impl Pool {
+    /// The number of transitions held (at most the capacity).
     pub fn len(&self) -> usize {
         self.rewards.len()
     }
+    /// True before the first fill.
     pub fn is_empty(&self) -> bool {
         self.rewards.is_empty()
     }
@@ -217,11 +228,18 @@ impl Pool {
     }
 }
 
+/// The DT-CORL learner: the belief and its optimiser, the CQL-SAC core, and (v1) the pool of
+/// belief-generated transitions.
 pub struct DtCorl {
+    /// The hyper-parameters it was built with.
     pub cfg: DtCorlConfig,
+    /// The transformer belief b, trained further until `belief_train_until` (v1) or jointly (v2).
     pub belief: Belief,
+    /// Adam on the belief (learning rate `belief_lr`).
     pub belief_opt: Adam,
+    /// The CQL-SAC networks on normalised states (v2 uses only its networks, not its update).
     pub core: CqlCore,
+    /// v1's synthetic transitions (empty under v2).
     pub pool: Pool,
     norm: StateNorm,
     data: Arc<OfflineData>,
@@ -305,6 +323,10 @@ pub fn v2_loss<'a, T: autograd::Float>(
 }
 
 impl DtCorl {
+    /// A learner for an env of `dims` (a bounded action box) at deployment delay `delay`, on the
+    /// transformer `belief` and the offline `data`, seeded; errors on a belief of another kind, a
+    /// dataset that leaves no training or held-out episode, or (v2) no window of Δ + 1 steps. Under
+    /// v1 it fills the pool first.
     pub fn new(
         dims: &EnvDims,
         cfg: DtCorlConfig,
@@ -763,6 +785,7 @@ fn build(
     })
 }
 
+/// The registry entry `dtcorl`.
 pub static DTCORL: Algorithm = Algorithm {
     name: "dtcorl",
     paper: "Zhan et al. 2025, DT-CORL: delay-transformer belief, policy-constrained offline RL (v1; algorithms.md §15)",
