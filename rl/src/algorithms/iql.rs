@@ -12,8 +12,7 @@
 //! actor). The policy is Gaussian with mean c·tanh(MLP(x)) + b and a state-independent
 //! log-std (clamped to [−20, 2]); its log-density is that of the untransformed Gaussian at the
 //! data action, as CORL's. The actor's learning rate follows a cosine from its value to 0
-//! over `cosine_steps` updates (CORL: T_max = the run's steps; the preset sets it to the
-//! run's budget).
+//! over the run's gradient steps (`cosine_lr`; CORL: T_max = the run's steps).
 //!
 //! x is the learner's input (`common::offline`): `iql` the state, `aug-iql` the augmented
 //! state, `belief-iql` a frozen belief's forecast.
@@ -38,12 +37,18 @@ use crate::registry::Validate;
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
 
+/// IQL's settings (`[agent]` of `iql`, `aug-iql`, `belief-iql`); defaults: CORL's locomotion
+/// settings (algorithms.md §15).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IqlConfig {
+    /// Hidden sizes of the policy, the value network and each critic (default `[256, 256]`).
     pub hidden: Vec<usize>,
+    /// Adam's learning rate for the policy, the start of its cosine schedule (default 3e-4).
     pub actor_lr: f64,
+    /// Adam's learning rate for the twin critics (default 3e-4).
     pub critic_lr: f64,
+    /// Adam's learning rate for the value network V (default 3e-4).
     pub value_lr: f64,
     /// τ_e, the value's expectile (locomotion: 0.7).
     pub expectile: f64,
@@ -54,8 +59,11 @@ pub struct IqlConfig {
     /// The actor's rate follows a cosine to 0 over the run's gradient steps (CORL's
     /// CosineAnnealingLR with T_max = the run's steps); off: constant.
     pub cosine_lr: bool,
+    /// τ of the Polyak target update θ̄ ← τθ + (1 − τ)θ̄, in [0, 1] (default 5e-3).
     pub tau: f64,
+    /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
+    /// Dataset transitions per update (default 256).
     pub batch_size: usize,
 }
 
@@ -120,12 +128,18 @@ const LOG_STD_MAX: f64 = 2.0;
 /// The policy: mean c·tanh(MLP(x)) + b, log-std a free vector.
 #[derive(Clone, Debug)]
 pub struct IqlPolicy<T: Float = f32> {
+    /// The mean's MLP x → `hidden` → |A| (ReLU hidden layers, tanh output), before the scale c and
+    /// centre b.
     pub mean: Mlp<T>,
+    /// The state-independent raw log-std, one per action dimension (starts at 0; clamped to [−20,
+    /// 2] when used).
     pub log_std: Param<T>,
 }
 impl_module!(IqlPolicy<T> { mean, log_std });
 
 impl<T: Float> IqlPolicy<T> {
+    /// A policy on `input` features with hidden sizes `hidden` and `action_dim` outputs
+    /// (PyTorch-default init).
     pub fn new(input: usize, hidden: &[usize], action_dim: usize, rng: &mut impl Rng) -> Self {
         let sizes: Vec<usize> = std::iter::once(input)
             .chain(hidden.iter().copied())
@@ -233,15 +247,26 @@ pub fn awr_loss<'a, T: Float>(
     g.neg(m)
 }
 
+/// The IQL learner (the module docs' updates): the value network, the twin critics with targets,
+/// the advantage-weighted policy and their optimisers.
 pub struct Iql {
+    /// The hyper-parameters it was built with.
     pub cfg: IqlConfig,
+    /// What the networks read (state, augmented state or belief forecast) and its normaliser.
     pub input: Input,
+    /// π(a|x), the Gaussian policy trained by advantage-weighted regression.
     pub policy: IqlPolicy,
+    /// V(x), the MLP x → `hidden` → 1 fitted by expectile regression.
     pub value: Mlp,
+    /// The twin critics Q_1, Q_2 on (x, a).
     pub critic: TwinCritic,
+    /// Q̄_1, Q̄_2: the Polyak-averaged copies whose min V regresses onto.
     pub target_critic: TwinCritic,
+    /// Adam on the policy (its rate follows the cosine schedule when `cosine_lr`).
     pub actor_opt: Adam,
+    /// Adam on V (learning rate `cfg.value_lr`).
     pub value_opt: Adam,
+    /// Adam on both critics (learning rate `cfg.critic_lr`).
     pub critic_opt: Adam,
     /// The cosine schedule's length (the run's steps; 0: a constant rate).
     cosine_steps: u64,
