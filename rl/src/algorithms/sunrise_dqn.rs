@@ -54,13 +54,20 @@ struct Stats {
     mean_weight: f32,
 }
 
+/// The SUNRISE-DQN learner (the module docs' steps): N Q-networks evaluated as one ensemble, with
+/// their targets and one optimiser.
 pub struct SunriseDqn {
+    /// The base DQN's hyper-parameters, shared by every member.
     pub cfg: DqnConfig,
+    /// SUNRISE's settings: N, β of the masks, T, λ, weighting and normaliser.
     pub ensemble: SunriseConfig,
     /// Q_i(x, ·) of every member, and their targets Q̄_i.
     pub q: EnsembleQNetwork,
+    /// Q̄_i(x, ·), the members' target networks.
     pub target_q: EnsembleQNetwork,
+    /// One Adam over the stacked parameters: N independent Adams, Adam being elementwise.
     pub opt: Adam,
+    /// The number of discrete actions.
     pub actions: usize,
     /// Seeds which member acts alone in each episode (λ = 0).
     member_seed: u64,
@@ -68,6 +75,8 @@ pub struct SunriseDqn {
 }
 
 impl SunriseDqn {
+    /// A learner for an env of `dims` (a discrete action space) with `ensemble.members` members,
+    /// seeded; errors unless the action space is discrete.
     pub fn for_env(
         dims: &EnvDims,
         cfg: DqnConfig,
@@ -108,6 +117,7 @@ impl SunriseDqn {
         })
     }
 
+    /// N, the number of members.
     pub fn members(&self) -> usize {
         self.ensemble.members
     }
@@ -294,6 +304,7 @@ type Resolve = fn(&toml::Table, &toml::Table) -> Result<(toml::Table, toml::Tabl
 const RESOLVE: Resolve =
     crate::registry::resolve_ensemble::<OffPolicyConfig, DqnConfig, SunriseConfig>;
 
+/// The registry entry `sunrise-dqn`.
 pub static SUNRISE_DQN: Algorithm = Algorithm {
     name: "sunrise-dqn",
     paper: "Lee, Laskin, Srinivas & Abbeel 2021, SUNRISE (ICML; algorithms.md §6), members double/dueling/n-step DQN on PER (no C51, no noisy nets)",
@@ -305,6 +316,8 @@ pub static SUNRISE_DQN: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `sunrise-ddqn`: the same learner, whose double-Q targets come from
+/// `double = true` (set by its presets).
 pub static SUNRISE_DDQN: Algorithm = Algorithm {
     name: "sunrise-ddqn",
     paper: "SUNRISE (Lee et al. 2021, §6) over Double DQN (van Hasselt et al. 2016, §2)",
@@ -316,6 +329,7 @@ pub static SUNRISE_DDQN: Algorithm = Algorithm {
     build,
 };
 
+/// The registry entry `sunrise-a-dqn`: the same learner on the augmented state.
 pub static SUNRISE_A_DQN: Algorithm = Algorithm {
     name: "sunrise-a-dqn",
     paper: "SUNRISE (Lee et al. 2021, §6) over the augmented-state baseline A-DQN (§8)",

@@ -68,15 +68,19 @@ struct Stats {
 
 /// N members of the SAC-family method `B`.
 pub struct SunriseSac<B: SacFamily> {
+    /// The base method's SAC hyper-parameters, shared by every member.
     pub cfg: SacConfig,
+    /// SUNRISE's settings: N, β of the masks, T, λ, weighting and normaliser.
     pub ensemble: SunriseConfig,
     /// π_i(a|p) of every member.
     pub actor: EnsembleGaussianActor,
     /// (Q_i1, Q_i2)(c, a) of every member, and their targets.
     pub critic: EnsembleTwinCritic,
+    /// (Q̄_i1, Q̄_i2), the members' Polyak-averaged target critics.
     pub target_critic: EnsembleTwinCritic,
     /// log α_i of every member, `[N, 1, 1]`.
     pub log_alpha: Param,
+    /// The tanh squashing onto the action box and the log-std bound, shared by every member.
     pub head: TanhGaussian,
     /// H̄ = −|A|.
     pub target_entropy: f32,
@@ -90,6 +94,8 @@ pub struct SunriseSac<B: SacFamily> {
 }
 
 impl<B: SacFamily> SunriseSac<B> {
+    /// A learner for an env of `dims` (a bounded action box) with `ensemble.members` members of
+    /// `B`, seeded; errors when λ > 0 but `B`'s critics do not read the view (BPQL).
     pub fn for_env(
         dims: &EnvDims,
         cfg: SacConfig,
@@ -131,6 +137,7 @@ impl<B: SacFamily> SunriseSac<B> {
         })
     }
 
+    /// N, the number of members.
     pub fn members(&self) -> usize {
         self.ensemble.members
     }
@@ -430,6 +437,7 @@ type Resolve = fn(&toml::Table, &toml::Table) -> Result<(toml::Table, toml::Tabl
 const RESOLVE: Resolve =
     crate::registry::resolve_ensemble::<OffPolicyConfig, SacConfig, SunriseConfig>;
 
+/// The registry entry `sunrise-sac`.
 pub static SUNRISE_SAC: Algorithm = Algorithm {
     name: "sunrise-sac",
     paper: "Lee, Laskin, Srinivas & Abbeel 2021, SUNRISE: A simple unified framework for ensemble learning in deep RL (ICML; algorithms.md §5)",
@@ -441,6 +449,7 @@ pub static SUNRISE_SAC: Algorithm = Algorithm {
     build: build::<Sac>,
 };
 
+/// The registry entry `sunrise-a-sac`: the same learner on the augmented state.
 pub static SUNRISE_A_SAC: Algorithm = Algorithm {
     name: "sunrise-a-sac",
     paper: "SUNRISE (Lee et al. 2021, §5) over the augmented-state baseline A-SAC (§8)",
@@ -452,6 +461,7 @@ pub static SUNRISE_A_SAC: Algorithm = Algorithm {
     build: build::<Sac>,
 };
 
+/// The registry entry `sunrise-bpql` (λ = 0 only).
 pub static SUNRISE_BPQL: Algorithm = Algorithm {
     name: "sunrise-bpql",
     paper: "SUNRISE (Lee et al. 2021, §5) over BPQL (Kim et al. 2023, §11)",

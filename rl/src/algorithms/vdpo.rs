@@ -60,16 +60,23 @@ use crate::trainer::{EnvDims, OffPolicyConfig};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DelayedModelConfig {
+    /// The transformer's width (default 256), a multiple of `heads`.
     pub d_model: usize,
+    /// The number of pre-LN blocks (default 3).
     pub layers: usize,
+    /// Attention heads per block (default 1).
     pub heads: usize,
+    /// The feed-forward width inside each block (default 256).
     pub d_ff: usize,
+    /// The dropout rate in [0, 1) on the tokens and inside the blocks (default 0.1).
     pub dropout: f64,
     /// The policy head's MLP.
     pub policy_hidden: Vec<usize>,
     /// One Adam for the belief and the KL losses.
     pub lr: f64,
+    /// The cloning schedule: a KL phase every this many updates (default 1,000).
     pub kl_every: u64,
+    /// KL steps per phase (default 1,000).
     pub kl_iterations: u64,
 }
 
@@ -124,10 +131,13 @@ impl DelayedModelConfig {
 /// The two-head causal transformer π_Δ / belief (the module docs' equations).
 #[derive(Clone, Debug)]
 pub struct DelayedTransformer<T: Float = f32> {
-    /// W_s, W_a, W_sa.
+    /// W_s, the state embedding.
     pub state_embed: Linear<T>,
+    /// W_a, the action embedding.
     pub action_embed: Linear<T>,
+    /// W_sa, the token projection of [W_s s ; W_a a].
     pub token: Linear<T>,
+    /// The causal trunk (learned positions, LN_0, dropout, the blocks, LN_f) over at most Δ tokens.
     pub trunk: CausalTrunk<T>,
     /// W_b: the belief head.
     pub belief_head: Linear<T>,
@@ -137,6 +147,8 @@ pub struct DelayedTransformer<T: Float = f32> {
 impl_module!(DelayedTransformer<T> { state_embed, action_embed, token, trunk, belief_head, policy_head });
 
 impl<T: Float> DelayedTransformer<T> {
+    /// A transformer of `cfg`'s shape for delay Δ = `delay` (its longest token sequence) and the
+    /// env's state and action sizes, initialised N(0, 0.02) with zero biases (§13).
     pub fn new(
         cfg: &DelayedModelConfig,
         delay: usize,
@@ -272,11 +284,14 @@ struct Stats {
     kl_loss: Option<f32>,
 }
 
+/// The VDPO learner (the module docs' steps): the delay-free reference SAC and the delayed two-head
+/// transformer.
 pub struct Vdpo {
     /// π_ref and its critics, on true states.
     pub reference: SacCore,
     /// π_Δ and the belief.
     pub delayed: DelayedTransformer,
+    /// The delayed model's shape and cloning schedule (`[agent.delayed]`).
     pub model_cfg: DelayedModelConfig,
     delayed_opt: Adam,
     delay: usize,
@@ -285,6 +300,8 @@ pub struct Vdpo {
 }
 
 impl Vdpo {
+    /// A learner for an env of `dims` (a bounded action box) with observation delay Δ = `delay`,
+    /// seeded.
     pub fn for_env(
         dims: &EnvDims,
         delay: usize,
@@ -560,6 +577,7 @@ fn build(
     })
 }
 
+/// The registry entry `vdpo`.
 pub static VDPO: Algorithm = Algorithm {
     name: "vdpo",
     paper: "Wu, Zhan et al. 2024, Variational delayed policy optimization (NeurIPS; algorithms.md §13)",
