@@ -21,7 +21,7 @@
 //! The reference's v1 code gets the CQL log-sum-exp wrong (§20 row 8); `CqlCore` computes it
 //! as intended.
 //!
-//! **v2** (`variant = "v2"`; the ICLR 2026 version, algorithms.md §15 [spec]): the belief is
+//! **v2** (`variant = "v2"`; the ICLR 2026 version, algorithms.md §15 \[spec\]): the belief is
 //! trained **jointly** with a policy-constrained actor-critic, one objective per step over a
 //! batch of dataset windows k..k+Δ (t = k + Δ):
 //!
