@@ -57,7 +57,8 @@ pub enum Expert {
     },
     /// A finished `delayrl train --algo sac` run folder of the same env, undelayed.
     Run {
-        /// The run folder (`delayrl train`'s output directory).
+        /// The folder of a finished, undelayed `sac` run on the same env (its checkpoint is
+        /// loaded).
         path: PathBuf,
     },
 }

@@ -193,7 +193,7 @@ pub struct Pool {
     pub rewards: Vec<f32>,
     /// The next states ŝ_{i+1}, row-major `[len, |S|]`.
     pub next_states: Vec<f32>,
-    /// Whether the row's step ended its episode (terminal).
+    /// The dataset's terminal flag of the step (no bootstrap past it).
     pub dones: Vec<bool>,
     /// Where the next row goes once full.
     next: usize,

@@ -401,7 +401,7 @@ pub struct Belief {
     pub cfg: BeliefConfig,
     /// The training dataset's state statistics: the model reads and predicts normalised states.
     pub norm: Normaliser,
-    /// The forecaster.
+    /// The network from (s_{t−Δ}, actions in flight) to the forecasts, in normalised units.
     pub model: Forecaster,
 }
 

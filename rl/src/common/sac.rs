@@ -211,7 +211,7 @@ pub struct Temperature {
     pub log_alpha: Param,
     /// Adam on log α (learning rate `lr` of [`Temperature::new`]).
     pub opt: Adam,
-    /// H̄, the entropy target of L_α: −|A|, minus the action dimension.
+    /// H̄ = −|A|, the entropy target of L_α (the negative action dimension).
     pub target_entropy: f32,
     /// Whether α is learned; when false, [`Temperature::step`] does nothing and α stays at its
     /// initial value.
