@@ -27,7 +27,7 @@ script after a failure (same NAME, options and --out) finishes what is missing.
 
 Requirements: Ray in the driver's Python (`pip install "ray[default]"`, or just `ray`),
 the delayrl binary at the same path on every node (--delayrl, default: `delayrl` on PATH,
-else target/release/delayrl of this checkout; `cargo build --release -p rl` builds it), and
+else target/release/delayrl of this checkout; `cargo build --release -p delayrl` builds it), and
 DIR on a file system every node sees. --address: a running cluster (`auto`, `HOST:PORT`,
 `ray://HOST:10001`), `local` for a new one-machine cluster, or nothing: RAY_ADDRESS, then
 the cluster last started on this machine, else a new local one (Ray's own rules).
@@ -92,7 +92,7 @@ def find_delayrl(given):
     if not path.is_file():
         sys.exit(
             f"ray_grid.py: no delayrl binary at {path} "
-            "(build it with `cargo build --release -p rl`, or pass --delayrl PATH)"
+            "(build it with `cargo build --release -p delayrl`, or pass --delayrl PATH)"
         )
     return str(path.resolve())
 

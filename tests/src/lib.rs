@@ -13,3 +13,8 @@ mod readme_examples {}
 #[cfg(doctest)]
 #[doc = include_str!("../../docs/engine.md")]
 mod engine_examples {}
+
+/// docs/writing-an-algorithm.md's examples (columns, registering, proving a loss), likewise.
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/writing-an-algorithm.md")]
+mod writing_an_algorithm_examples {}

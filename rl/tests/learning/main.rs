@@ -4,7 +4,7 @@
 //! They are one test binary, not three, so that the two cores of CI run them side by side:
 //! cargo runs test binaries one after another, and as separate binaries a long
 //! single-threaded test (SAC on the hopper, DFBT's pipeline) kept the other core idle for
-//! minutes. Run one family with `cargo test --release -p rl --test learning -- delayed::`.
+//! minutes. Run one family with `cargo test --release -p delayrl --test learning -- delayed::`.
 
 /// ARS on the LQR and the hopper (algorithms.md §7).
 mod ars;
