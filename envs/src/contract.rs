@@ -12,8 +12,8 @@
 //!   terminated, and stepping after its end is [`EnvError::NeedsReset`];
 //! - invalid actions (NaN, wrong length, wrong kind, an index out of range) are errors that
 //!   leave the state unchanged, and the env goes on afterwards;
-//! - `set_state(state())` restores exactly that state, and a state of the wrong length is an
-//!   error;
+//! - `set_state(state())` restores exactly that state, a state of the wrong length is an
+//!   error, and a fresh instance steps from a set state (a set state is a reset to it);
 //! - `noop_action`, where the env has one, is inside the action space.
 
 use std::fmt;
@@ -307,6 +307,21 @@ pub fn check_contract(
         },
     );
 
+    // a fresh instance, never reset, set to a state and stepped
+    record(
+        "a fresh instance steps from a set state",
+        match make() {
+            Err(e) => Some(format!("a fresh instance failed to build: {e}")),
+            Ok(mut fresh) => match fresh.set_state(&state) {
+                Err(e) => Some(format!("set_state failed: {e}")),
+                Ok(()) => fresh
+                    .step(&random_action(&act_space, &mut rng))
+                    .err()
+                    .map(|e| format!("the step after set_state failed: {e}")),
+            },
+        },
+    );
+
     // the no-op action
     if let Some(noop) = env.noop_action() {
         env.reset(Some(seed));
@@ -423,7 +438,7 @@ mod tests {
     fn a_correct_env_passes_and_each_planted_bug_is_named() {
         let ok = report(Bug::None);
         assert!(ok.passed(), "{ok}");
-        assert_eq!(ok.checks.len(), 8);
+        assert_eq!(ok.checks.len(), 9);
         for (bug, check) in [
             (Bug::IgnoresSeed, "same seed, same episode"),
             (Bug::TakesNan, "invalid actions are errors"),

@@ -255,6 +255,8 @@ impl Env for Walker {
         check_state(self.kind.gym_name(), state, 2 * nv)?;
         self.q = state[..nv].to_vec();
         self.v = state[nv..].to_vec();
+        // the Env contract: a set state is a reset to it, the step counter restarts
+        self.clock.reset();
         Ok(())
     }
     fn max_episode_steps(&self) -> Option<usize> {
