@@ -197,19 +197,33 @@ fn main() -> ExitCode {
         / 10.0;
     println!("doing nothing scores {idle:.1} on point-mass:delay=3");
     let out = std::env::temp_dir().join("delayrl-example-point-mass");
-    rl::cli::run([
-        "custom_env",
-        "train",
-        "--algo",
-        "a-sac",
-        "--env",
-        "point-mass:delay=3",
-        "--steps",
-        "6000",
-        "--force",
-        "--out",
-        out.to_str().unwrap(),
-    ])
+    let trained = || -> Result<f64, rl::RlError> {
+        // SAC's preset is for Pendulum-sized budgets; this task needs a shorter warm-up and
+        // smaller networks (what the test below runs)
+        let mut cfg = rl::run::RunConfig::preset("a-sac", "point-mass:delay=3")?;
+        cfg.set_total_steps(6_000);
+        cfg.set_trainer("random_steps", 1_000);
+        cfg.set_trainer("update_after", 1_000);
+        cfg.set_trainer("eval_every", 2_000);
+        cfg.set_agent("hidden", toml::Value::Array(vec![64.into(), 64.into()]));
+        cfg.resolve()?;
+        let summary =
+            rl::run::execute(&cfg, &out, rl::run::OutMode::Force, rl::run::Progress::Bar)?;
+        Ok(summary.final_eval_mean)
+    };
+    match trained() {
+        Ok(ret) => {
+            println!(
+                "a-sac on point-mass:delay=3 after 6k steps: {ret:.1} (run folder {})",
+                out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("custom_env: {e}");
+            ExitCode::from(2)
+        }
+    }
 }
 
 #[cfg(test)]
