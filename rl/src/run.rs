@@ -409,8 +409,20 @@ enum Record {
         #[serde(flatten)]
         eval: Evaluation,
         /// Means of the agent's update metrics since the previous evaluation.
+        #[serde(deserialize_with = "null_as_nan")]
         updates: std::collections::BTreeMap<String, f64>,
     },
+}
+
+/// serde_json writes a NaN as `null`: reads it back as NaN, so that a diverged loss does not
+/// make its run impossible to resume (the rewritten line is `null` again, the same bytes).
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<std::collections::BTreeMap<String, f64>, D::Error> {
+    let m: std::collections::BTreeMap<String, Option<f64>> = Deserialize::deserialize(d)?;
+    Ok(m.into_iter()
+        .map(|(k, v)| (k, v.unwrap_or(f64::NAN)))
+        .collect())
 }
 
 impl Record {
@@ -851,4 +863,25 @@ pub fn text_curve(csv: &str) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_nan_update_metric_survives_the_metrics_round_trip() {
+        let record = Record::Eval {
+            eval: Evaluation::of(10, vec![-1.0, -2.0]),
+            updates: [("loss".to_string(), f64::NAN), ("q".to_string(), 1.5)].into(),
+        };
+        let line = serde_json::to_string(&record).unwrap();
+        assert!(line.contains(r#""loss":null"#), "{line}");
+        let back: Record = serde_json::from_str(&line).unwrap();
+        let Record::Eval { updates, .. } = &back else {
+            panic!("not an evaluation")
+        };
+        assert!(updates["loss"].is_nan() && updates["q"] == 1.5);
+        assert_eq!(serde_json::to_string(&back).unwrap(), line);
+    }
 }
