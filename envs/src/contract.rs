@@ -18,8 +18,8 @@
 
 use std::fmt;
 
+use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
 
 use crate::core::{Action, Env, EnvError, Space};
 
@@ -64,28 +64,9 @@ impl fmt::Display for ContractReport {
     }
 }
 
-/// A uniformly random action of `space` (a box with an infinite side draws from [−1, 1]).
+/// A uniformly random action of `space` ([`Space::sample`]).
 fn random_action(space: &Space, rng: &mut Xoshiro256PlusPlus) -> Action {
-    match space {
-        Space::Discrete(n) => Action::Discrete(rng.random_range(0..*n)),
-        Space::Box { low, high } => Action::F32(
-            low.iter()
-                .zip(high)
-                .map(|(&l, &h)| {
-                    let (l, h) = if l.is_finite() && h.is_finite() {
-                        (l, h)
-                    } else {
-                        (-1.0, 1.0)
-                    };
-                    if h > l {
-                        rng.random_range(l..h) as f32
-                    } else {
-                        l as f32
-                    }
-                })
-                .collect(),
-        ),
-    }
+    space.sample(rng)
 }
 
 /// Why `obs` is not a point of `space`, if it is not.
@@ -337,6 +318,7 @@ pub fn check_contract(
 mod tests {
     use super::*;
     use crate::core::{EpisodeClock, Step, check_continuous, check_state};
+    use rand::RngExt;
 
     /// What a test env gets wrong.
     #[derive(Clone, Copy, PartialEq)]
