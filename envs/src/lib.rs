@@ -19,6 +19,7 @@ pub mod planar;
 pub mod random_actions;
 pub mod registry;
 pub mod render;
+pub mod stack;
 pub mod vec_env;
 pub mod walkers;
 
@@ -40,4 +41,5 @@ pub use lqr::{Lqr, LqrConfig, LqrSolution};
 pub use morimoto::{Links, MorimotoBiped, MorimotoConfig};
 pub use registry::{EnvSpec, catalogue};
 pub use render::{Figure, Limb, Part};
+pub use stack::FrameStack;
 pub use vec_env::{VecEnv, VecStep};

@@ -1,7 +1,8 @@
 //! Environments by name, with options written `name:key=value,…` everywhere in the CLI
 //! (e.g. `acrobot:variant=nips`, `pendulum:delay=5`, `lqr:system=random,n=6`). Every env
 //! accepts the delay options `delay` (observation delay), `action_delay` and
-//! `start=random|noop|masked`; an unknown name or option, or a bad value, is a clear error.
+//! `start=random|noop|masked`, and the generic `random_action=p` and `stack=k` (observe the
+//! last k observations); an unknown name or option, or a bad value, is a clear error.
 
 use crate::acrobot::{Acrobot, AcrobotConfig, AcrobotVariant};
 use crate::classic::cartpole::{CartPole, CartPoleConfig, Integrator};
@@ -63,6 +64,11 @@ pub fn delay_options() -> Vec<EnvOption> {
             "random_action",
             "0",
             "with this probability the env executes a uniform random action instead (AD-RL's stochastic MDPs)",
+        ),
+        opt(
+            "stack",
+            "1",
+            "stack the last k observations, oldest first; resets pad with the first observation",
         ),
     ]
 }
@@ -281,6 +287,10 @@ pub struct EnvSpec {
     pub random_delay: Option<RandomDelayConfig>,
     /// `random_action=p`: the env executes a uniform random action with probability p.
     pub random_action: f64,
+    /// `stack=k`: the env observes its last k observations, oldest first, a reset padding the
+    /// stack with the reset observation ([`FrameStack`](crate::stack::FrameStack)); 1 (the
+    /// default) observes the env as it is.
+    pub stack: usize,
 }
 
 fn config_error(spec: &str, msg: String) -> EnvError {
@@ -310,6 +320,7 @@ impl EnvSpec {
         let mut delay = DelayConfig::observation(0);
         let mut monotone = false;
         let mut random_action = 0.0;
+        let mut stack = 1;
         let mut ranges = [0usize, 2, 0, 2];
         for kv in rest.split(',').filter(|s| !s.is_empty()) {
             let (k, v) = kv
@@ -353,6 +364,14 @@ impl EnvSpec {
                             )
                         })?
                 }
+                "stack" => {
+                    stack = v.parse::<usize>().ok().filter(|&k| k >= 1).ok_or_else(|| {
+                        config_error(
+                            spec,
+                            format!("option stack: `{v}` is not a whole number >= 1"),
+                        )
+                    })?
+                }
                 "obs_min" => ranges[0] = parse_usize(v)?,
                 "obs_sup" => ranges[1] = parse_usize(v)?,
                 "act_min" => ranges[2] = parse_usize(v)?,
@@ -388,6 +407,7 @@ impl EnvSpec {
                             "act_min",
                             "act_sup",
                             "random_action",
+                            "stack",
                         ])
                         .collect();
                     return Err(config_error(
@@ -417,6 +437,7 @@ impl EnvSpec {
             delay,
             random_delay,
             random_action,
+            stack,
         })
     }
 
@@ -435,14 +456,19 @@ impl EnvSpec {
         }
     }
 
-    /// The undelayed env (with its random-action noise, if any).
+    /// The undelayed env: the plain env, wrapped with its random-action noise (if any), then
+    /// with the observation stack (if `stack` > 1). The delay layers wrap this result, so a
+    /// delayed agent sees a stack of delayed observations.
     pub fn build_env(&self) -> Result<Box<dyn Env>, EnvError> {
-        let env = self.build_plain_env()?;
+        let mut env = self.build_plain_env()?;
         if self.random_action > 0.0 {
-            return Ok(Box::new(crate::random_actions::RandomActions::new(
+            env = Box::new(crate::random_actions::RandomActions::new(
                 env,
                 self.random_action,
-            )?));
+            )?);
+        }
+        if self.stack > 1 {
+            env = Box::new(crate::stack::FrameStack::new(env, self.stack)?);
         }
         Ok(env)
     }

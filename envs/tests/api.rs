@@ -269,7 +269,7 @@ fn env_specs_parse_build_and_reject_bad_options() {
             .to_string()
     };
     assert!(err("walker").contains("unknown environment `walker` (known: acrobot"));
-    assert!(err("cartpole:colour=red").contains("unknown option `colour` for cartpole (options: integrator, sutton_barto, max_steps, delay, action_delay, start, stochastic, obs_min, obs_sup, act_min, act_sup, random_action)"));
+    assert!(err("cartpole:colour=red").contains("unknown option `colour` for cartpole (options: integrator, sutton_barto, max_steps, delay, action_delay, start, stochastic, obs_min, obs_sup, act_min, act_sup, random_action, stack)"));
     assert!(err("pendulum:delay=x").contains("option delay: `x` is not a whole number"));
     assert!(err("acrobot:variant=weird").contains("option variant: `weird` is not book or nips"));
     assert!(err("cartpole:max_steps").contains("is not key=value"));
