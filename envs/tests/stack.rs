@@ -99,19 +99,22 @@ fn stack_one_is_the_plain_env_and_the_default() {
     );
 }
 
-/// The contract holds on stacked envs (the contract runs on `build_env`, the undelayed env;
-/// the delayed view is pinned in the next test).
+/// The contract holds on stacked envs, every env of the catalogue among them (the contract
+/// runs on `build_env`, the undelayed env; the delayed view is pinned in the next test).
 #[test]
 fn stacked_envs_keep_the_contract() {
-    for spec in [
-        "pendulum:stack=3",
+    let catalogue: Vec<String> = envs::catalogue()
+        .into_iter()
+        .filter(|i| i.name != COUNTER) // registered by another test of this binary
+        .map(|i| format!("{}:stack=3", i.name))
+        .collect();
+    let others = [
+        "pendulum:stack=2",
         "pendulum:stack=3,delay=2",
         "ib:setpoint=100,actions=discrete,stack=3",
-        "cartpole:stack=3",
-        "acrobot:stack=2",
-        "lqr:stack=3",
-        "adrl-toy:kind=stochastic,stack=3",
-    ] {
+        "adrl-toy:kind=stochastic,stack=4",
+    ];
+    for spec in catalogue.iter().map(String::as_str).chain(others) {
         let spec = EnvSpec::parse(spec).unwrap();
         for seed in [3, 11] {
             let report = envs::contract::check_contract(&|| spec.build_env(), seed).unwrap();
@@ -202,6 +205,9 @@ fn state_makes_set_state_markov_and_wrong_lengths_are_errors() {
     assert_eq!(b.state(), before);
 }
 
+/// The registry name of [`Counter`].
+const COUNTER: &str = "discrete-obs-counter";
+
 /// An env observing a discrete space (none of the catalogue does).
 struct Counter {
     n: usize,
@@ -265,19 +271,19 @@ fn bad_stacks_are_one_line_errors() {
 
     register_env(
         EnvInfo {
-            name: "discrete-obs-counter",
+            name: COUNTER,
             summary: "counts 0..4 (test)",
             options: vec![],
         },
         |_| Ok(Box::new(Counter { n: 0 })),
     )
     .unwrap();
-    let e = err("discrete-obs-counter:stack=2");
+    let e = err(&format!("{COUNTER}:stack=2"));
     assert_eq!(
         e,
         "Counter: stack needs a Box observation space; the observation space is Discrete(4)"
     );
-    assert!(build("discrete-obs-counter:stack=1").name() == "Counter");
+    assert!(build(&format!("{COUNTER}:stack=1")).name() == "Counter");
     let e = FrameStack::new(Box::new(Counter { n: 0 }), 3)
         .err()
         .unwrap();
