@@ -54,8 +54,15 @@ impl Env for RandomActions {
         }
         self.env.reset(seed)
     }
-    /// (The delay layer has validated `action` before it reaches here.)
+    /// An invalid `action` is an error even when it would have been replaced: the agent's
+    /// action is checked against the space first, as the inner env would check it.
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
+        match &self.space {
+            Space::Discrete(n) => {
+                crate::core::discrete_action(&self.name, action, *n)?;
+            }
+            Space::Box { low, .. } => crate::core::check_continuous(&self.name, action, low.len())?,
+        }
         if self.p > 0.0 && self.rng.random_bool(self.p) {
             let random = self.space.sample(&mut self.rng);
             return self.env.step(&random);

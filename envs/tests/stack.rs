@@ -124,6 +124,21 @@ fn stacked_envs_keep_the_contract() {
     }
 }
 
+/// `random_action=p` keeps the contract too, alone and under the stack: an invalid action is
+/// an error even on the steps where it would have been replaced by a random one.
+#[test]
+fn random_action_envs_refuse_invalid_actions() {
+    for spec in [
+        "acrobot:random_action=0.9",
+        "pendulum:random_action=1",
+        "ib:setpoint=100,actions=discrete,random_action=0.5,stack=2",
+    ] {
+        let spec = EnvSpec::parse(spec).unwrap();
+        let report = envs::contract::check_contract(&|| spec.build_env(), 5).unwrap();
+        assert!(report.passed(), "{report}");
+    }
+}
+
 /// With `delay=2,stack=3` the observation in the agent's view at decision t is the stack the
 /// undelayed stacked env produced at step t − 2 (its reset stack before any has arrived).
 #[test]

@@ -139,10 +139,13 @@ impl Env for IndustrialBenchmark {
         "IndustrialBenchmark"
     }
     /// The declared box [0..100]⁴ × [0..1000]² (not enforced by the reference either).
+    /// IBGym declares [0, 100]⁴ × [0, 1000]², but the consumption goes above 1000 at high
+    /// p, v and g (industrial-benchmark.md, "the declared box is not enforced"), so its
+    /// upper bound here is +∞: every observation lies in the space.
     fn observation_space(&self) -> Space {
         Space::Box {
             low: vec![0.0; 6],
-            high: vec![100.0, 100.0, 100.0, 100.0, 1000.0, 1000.0],
+            high: vec![100.0, 100.0, 100.0, 100.0, 1000.0, f64::INFINITY],
         }
     }
     fn action_space(&self) -> Space {
