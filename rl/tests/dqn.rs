@@ -134,3 +134,61 @@ fn repeated_updates_fit_a_fixed_batch_and_the_dueling_head_works() {
         );
     }
 }
+
+/// `hidden = []` (the IB thesis's 0-hidden-layer rows) is a linear Q-network: it validates,
+/// has (input + 1) · actions parameters (one more bias-and-weight row with a dueling value
+/// head on the input), and learns a batch.
+#[test]
+fn zero_hidden_layers_is_a_linear_q_network_that_learns() {
+    use nn::Module;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    for dueling in [false, true] {
+        let cfg = DqnConfig {
+            hidden: vec![],
+            dueling,
+            loss: TdLoss::Mse,
+            batch_size: 8,
+            ..Default::default()
+        };
+        cfg.validate().unwrap();
+        let (input, actions) = (5, 3);
+        let mut agent = Dqn::new(input, actions, cfg, &mut rng);
+        let value_head = if dueling { input + 1 } else { 0 };
+        assert_eq!(
+            agent.q.num_params(),
+            (input + 1) * actions + value_head,
+            "dueling={dueling}"
+        );
+        let ts: Vec<_> = (0..8)
+            .map(|i| {
+                let x = i as f32 / 8.0;
+                (
+                    vec![x, -x, 0.5, x * x, 1.0],
+                    vec![(i % 3) as f32],
+                    x,
+                    vec![0.0; 5],
+                    true,
+                )
+            })
+            .collect();
+        let mut replay = replay_of(&ts, ActionCoding::Discrete { n: 3 }, columns());
+        agent.update(&mut replay, ctx(), &mut rng);
+        let first = loss_of(&agent);
+        assert!(
+            first.is_finite() && first > 0.0,
+            "dueling={dueling}: {first}"
+        );
+        for _ in 0..50 {
+            agent.update(&mut replay, ctx(), &mut rng);
+        }
+        assert!(loss_of(&agent) < first, "dueling={dueling}");
+    }
+    let zero = DqnConfig {
+        hidden: vec![4, 0],
+        ..Default::default()
+    };
+    assert!(
+        zero.validate().is_err(),
+        "a zero-width layer is still refused"
+    );
+}

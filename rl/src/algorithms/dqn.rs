@@ -35,7 +35,8 @@ use crate::trainer::EnvDims;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DqnConfig {
-    /// Hidden layer sizes of the Q-network.
+    /// Hidden layer sizes of the Q-network; `[]` is a linear Q-network, input → actions (the
+    /// IB thesis's 0-hidden-layer rows, Kumar 2020), with a dueling value head on the input.
     pub hidden: Vec<usize>,
     /// Adam's learning rate (default 5e-4).
     pub lr: f64,
@@ -85,8 +86,9 @@ impl DqnConfig {
     /// Every value in range, or the first one that is not, by its config key.
     pub fn validate(&self) -> Result<(), RlError> {
         let bad = |key: &str, why: &str| Err(RlError::config(format!("agent.{key}: {why}")));
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad("hidden", "needs at least one layer, every size >= 1");
+        // an empty list is allowed: a linear Q-network (the thesis's 0-hidden-layer tables)
+        if self.hidden.contains(&0) {
+            return bad("hidden", "every size must be >= 1 ([]: a linear Q-network)");
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("lr", "must be a positive number");

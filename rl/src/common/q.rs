@@ -147,7 +147,8 @@ impl_module!(QNetwork<T> { trunk, value });
 
 impl<T: Float> QNetwork<T> {
     /// A Q-network `input` → `hidden` → `actions` (ReLU between layers, PyTorch's default init),
-    /// with a value head V(s) on the last hidden features when `dueling`.
+    /// with a value head V(s) on the last hidden features when `dueling`. An empty `hidden` is
+    /// a linear Q-network (one layer, no ReLU), whose value head then sits on the input.
     pub fn new(
         input: usize,
         actions: usize,
