@@ -192,3 +192,72 @@ fn zero_hidden_layers_is_a_linear_q_network_that_learns() {
         "a zero-width layer is still refused"
     );
 }
+
+/// SGD with momentum 0.9 (the IB thesis's Keras optimiser) fits a fixed batch: its loss
+/// falls over 50 updates.
+#[test]
+fn sgd_with_momentum_fits_a_fixed_batch() {
+    use rl::algorithms::dqn::{DqnOptimizer, QOptimizer};
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
+    let cfg = DqnConfig {
+        hidden: vec![32],
+        lr: 1e-2,
+        optimizer: DqnOptimizer::Sgd {
+            momentum: 0.9,
+            nesterov: false,
+        },
+        loss: TdLoss::Mse,
+        target: TargetUpdate::Hard { period: 1_000_000 },
+        batch_size: 32,
+        ..Default::default()
+    };
+    cfg.validate().unwrap();
+    let mut agent = Dqn::new(4, 3, cfg, &mut rng);
+    assert!(matches!(agent.opt, QOptimizer::Sgd(_)));
+    let ts: Vec<_> = (0..32)
+        .map(|i| {
+            let x = i as f32 / 32.0;
+            (
+                vec![x, 1.0 - x, x * x, 0.5],
+                vec![(i % 3) as f32],
+                x,
+                vec![0.0; 4],
+                true,
+            )
+        })
+        .collect();
+    let mut replay = replay_of(&ts, ActionCoding::Discrete { n: 3 }, columns());
+    agent.update(&mut replay, ctx(), &mut rng);
+    let first = loss_of(&agent);
+    for _ in 0..50 {
+        agent.update(&mut replay, ctx(), &mut rng);
+    }
+    let last = loss_of(&agent);
+    assert!(last < 0.5 * first, "loss {first} -> {last}");
+}
+
+/// `agent.optimizer` reads as `{ kind = "adam" }` (the default) or `{ kind = "sgd",
+/// momentum = 0.9 }`, and momentum outside [0, 1) is refused.
+#[test]
+fn the_optimizer_key_spellings() {
+    use rl::algorithms::dqn::DqnOptimizer;
+    let read = |t: &str| toml::from_str::<DqnConfig>(t);
+    assert_eq!(read("").unwrap().optimizer, DqnOptimizer::Adam);
+    assert_eq!(
+        read(r#"optimizer = { kind = "adam" }"#).unwrap().optimizer,
+        DqnOptimizer::Adam
+    );
+    let sgd = read(r#"optimizer = { kind = "sgd", momentum = 0.9 }"#).unwrap();
+    assert_eq!(
+        sgd.optimizer,
+        DqnOptimizer::Sgd {
+            momentum: 0.9,
+            nesterov: false
+        }
+    );
+    sgd.validate().unwrap();
+    let bad = read(r#"optimizer = { kind = "sgd", momentum = 1.0 }"#).unwrap();
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("agent.optimizer.momentum"), "{err}");
+    assert!(read(r#"optimizer = { kind = "sgd", momentun = 0.9 }"#).is_err());
+}

@@ -16,7 +16,7 @@ use std::path::Path;
 
 use envs::{Action, AgentView, Space};
 use nn::heads::greedy;
-use nn::optim::{Adam, AdamConfig};
+use nn::optim::{Adam, AdamConfig, Optimizer, Sgd, SgdConfig};
 use nn::soft_update;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
@@ -26,7 +26,7 @@ use crate::RlError;
 use crate::common::q::{
     Epsilon, QNetwork, TargetUpdate, TdLoss, epsilon_greedy, maybe_hard_copy, td_step,
 };
-use crate::common::{load_net, load_opt, save_net, save_opt};
+use crate::common::{load_net, save_net};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
 use crate::replay::{ActionCoding, Batch, Columns};
 use crate::trainer::EnvDims;
@@ -38,9 +38,12 @@ pub struct DqnConfig {
     /// Hidden layer sizes of the Q-network; `[]` is a linear Q-network, input → actions (the
     /// IB thesis's 0-hidden-layer rows, Kumar 2020), with a dueling value head on the input.
     pub hidden: Vec<usize>,
-    /// Adam's learning rate (default 5e-4).
+    /// The optimiser's learning rate, Adam's or SGD's (default 5e-4).
     pub lr: f64,
-    /// Adam's ε (CleanRL's DQN and AD-DQN use 1e-5; PyTorch's default 1e-8).
+    /// The optimiser of the Q-network (default Adam): TOML `{ kind = "adam" }` or
+    /// `{ kind = "sgd", momentum = 0.9 }` (`nesterov = true` optional); see [`DqnOptimizer`].
+    pub optimizer: DqnOptimizer,
+    /// Adam's ε (CleanRL's DQN and AD-DQN use 1e-5; PyTorch's default 1e-8); unused by SGD.
     pub adam_eps: f64,
     /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
@@ -65,6 +68,7 @@ impl Default for DqnConfig {
         DqnConfig {
             hidden: vec![120, 84],
             lr: 5e-4,
+            optimizer: DqnOptimizer::Adam,
             adam_eps: 1e-8,
             gamma: 0.99,
             batch_size: 128,
@@ -93,6 +97,15 @@ impl DqnConfig {
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("lr", "must be a positive number");
         }
+        if let DqnOptimizer::Sgd { momentum, nesterov } = self.optimizer {
+            // μ ≥ 1 makes the velocity grow without bound
+            if !(0.0..1.0).contains(&momentum) {
+                return bad("optimizer.momentum", "must be in [0, 1)");
+            }
+            if nesterov && momentum == 0.0 {
+                return bad("optimizer.nesterov", "needs momentum > 0");
+            }
+        }
         if !(self.adam_eps > 0.0 && self.adam_eps.is_finite()) {
             return bad("adam_eps", "must be a positive number");
         }
@@ -107,6 +120,137 @@ impl DqnConfig {
         }
         self.target.validate("target")?;
         self.epsilon.validate()
+    }
+}
+
+/// Which optimiser trains DQN's Q-network, the `agent.optimizer` key: TOML
+/// `optimizer = { kind = "adam" }` (the default) or
+/// `optimizer = { kind = "sgd", momentum = 0.9 }` (`momentum` defaults to 0, plain SGD;
+/// `nesterov = true` for Nesterov momentum). Both use `agent.lr`.
+///
+/// SGD is the IB thesis's Keras `SGD(momentum=0.9)` (Kumar 2020): v ← μv − lr·g, θ ← θ + v.
+/// It is run as PyTorch's rule without dampening, b ← μb + g, θ ← θ − lr·b, which is the same
+/// update while lr is constant (v = −lr·b); with `trainer.lr_final_fraction < 1` they differ
+/// slightly, PyTorch applying the current lr to the whole buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DqnOptimizer {
+    /// Adam with `agent.adam_eps` and PyTorch's betas (0.9, 0.999).
+    Adam,
+    /// SGD with momentum (`torch.optim.SGD`, no dampening, no weight decay).
+    Sgd {
+        /// μ in [0, 1) (0: plain SGD).
+        #[serde(default)]
+        momentum: f64,
+        /// Nesterov momentum (needs μ > 0).
+        #[serde(default)]
+        nesterov: bool,
+    },
+}
+
+/// The state of DQN's optimiser, one of the [`DqnOptimizer`] kinds.
+#[derive(Clone, Debug)]
+pub enum QOptimizer {
+    /// Adam's moments and step counts.
+    Adam(Adam),
+    /// SGD's momentum buffers.
+    Sgd(Sgd),
+}
+
+impl QOptimizer {
+    /// A fresh optimiser of kind `kind` for `net`, at learning rate `lr` (Adam with ε `adam_eps`).
+    pub fn new<M: nn::Module>(net: &M, kind: DqnOptimizer, lr: f64, adam_eps: f64) -> Self {
+        match kind {
+            DqnOptimizer::Adam => QOptimizer::Adam(Adam::new(
+                net,
+                AdamConfig {
+                    eps: adam_eps,
+                    ..AdamConfig::lr(lr)
+                },
+            )),
+            DqnOptimizer::Sgd { momentum, nesterov } => QOptimizer::Sgd(Sgd::new(
+                net,
+                SgdConfig::lr(lr).momentum(momentum).nesterov(nesterov),
+            )),
+        }
+    }
+    /// The kind's name in TOML (`adam` or `sgd`).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            QOptimizer::Adam(_) => "adam",
+            QOptimizer::Sgd(_) => "sgd",
+        }
+    }
+    /// Writes the state to `{name}.json`: an Adam's file is the one DQN always wrote, so older
+    /// checkpoints still load.
+    pub fn save(&self, dir: &Path, name: &str) -> Result<(), RlError> {
+        let path = dir.join(format!("{name}.json"));
+        match self {
+            QOptimizer::Adam(o) => nn::save_json(o, &path),
+            QOptimizer::Sgd(o) => nn::save_json(o, &path),
+        }
+        .map_err(RlError::from)
+    }
+    /// Reads what `save` wrote into an optimiser of the same kind as `self`, checking that it
+    /// fits `net`: a checkpoint of the other kind is an error naming both.
+    pub fn load<M: nn::Module>(&self, dir: &Path, name: &str, net: &M) -> Result<Self, RlError> {
+        let path = dir.join(format!("{name}.json"));
+        let value: serde_json::Value = nn::load_json(&path)?;
+        // Adam's state has moments `m`, SGD's a `momentum` buffer per parameter
+        let saved = if value.get("m").is_some() {
+            "adam"
+        } else if value.get("momentum").is_some() {
+            "sgd"
+        } else {
+            "unknown"
+        };
+        if saved != self.kind() {
+            return Err(RlError::Checkpoint {
+                path: path.display().to_string(),
+                message: format!(
+                    "the checkpoint's optimiser is {saved}, this run's agent.optimizer is {}",
+                    self.kind()
+                ),
+            });
+        }
+        let corrupt = |e: serde_json::Error| RlError::Checkpoint {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
+        let opt = match self {
+            QOptimizer::Adam(_) => {
+                let o: Adam = serde_json::from_value(value).map_err(corrupt)?;
+                o.check_compatible(net)?;
+                QOptimizer::Adam(o)
+            }
+            QOptimizer::Sgd(_) => {
+                let o: Sgd = serde_json::from_value(value).map_err(corrupt)?;
+                o.check_compatible(net)?;
+                QOptimizer::Sgd(o)
+            }
+        };
+        Ok(opt)
+    }
+}
+
+impl Optimizer for QOptimizer {
+    fn step<M: nn::Module>(&mut self, model: &mut M, grads: &autograd::Grads) {
+        match self {
+            QOptimizer::Adam(o) => o.step(model, grads),
+            QOptimizer::Sgd(o) => o.step(model, grads),
+        }
+    }
+    fn lr(&self) -> f64 {
+        match self {
+            QOptimizer::Adam(o) => o.lr(),
+            QOptimizer::Sgd(o) => o.lr(),
+        }
+    }
+    fn set_lr(&mut self, lr: f64) {
+        match self {
+            QOptimizer::Adam(o) => o.set_lr(lr),
+            QOptimizer::Sgd(o) => o.set_lr(lr),
+        }
     }
 }
 
@@ -126,8 +270,8 @@ pub struct Dqn {
     pub q: QNetwork,
     /// Q̄(x, ·), the target network.
     pub target_q: QNetwork,
-    /// Adam on the online network.
-    pub opt: Adam,
+    /// The optimiser of the online network (`agent.optimizer`: Adam or SGD).
+    pub opt: QOptimizer,
     /// The number of discrete actions.
     pub actions: usize,
     last: Stats,
@@ -139,13 +283,7 @@ impl Dqn {
     pub fn new(input: usize, actions: usize, cfg: DqnConfig, rng: &mut impl rand::Rng) -> Self {
         let q = QNetwork::new(input, actions, &cfg.hidden, cfg.dueling, rng);
         let target_q = q.clone();
-        let opt = Adam::new(
-            &q,
-            AdamConfig {
-                eps: cfg.adam_eps,
-                ..AdamConfig::lr(cfg.lr)
-            },
-        );
+        let opt = QOptimizer::new(&q, cfg.optimizer, cfg.lr, cfg.adam_eps);
         Dqn {
             cfg,
             q,
@@ -257,7 +395,6 @@ impl OffPolicyLearner for Dqn {
         );
     }
     fn set_lr_fraction(&mut self, fraction: f64) {
-        use nn::Optimizer;
         self.opt.set_lr(self.cfg.lr * fraction);
     }
     fn metrics(&self, clock: Clock) -> Vec<(&'static str, f64)> {
@@ -270,13 +407,13 @@ impl OffPolicyLearner for Dqn {
     fn save(&self, dir: &Path) -> Result<(), RlError> {
         save_net(dir, "q", &self.q)?;
         save_net(dir, "q_target", &self.target_q)?;
-        save_opt(dir, "q_opt", &self.opt)?;
+        self.opt.save(dir, "q_opt")?;
         Ok(())
     }
     fn load(&mut self, dir: &Path) -> Result<(), RlError> {
         load_net(dir, "q", &mut self.q)?;
         load_net(dir, "q_target", &mut self.target_q)?;
-        self.opt = load_opt(dir, "q_opt", &self.q)?;
+        self.opt = self.opt.load(dir, "q_opt", &self.q)?;
         Ok(())
     }
 }

@@ -89,6 +89,12 @@ impl SunriseDqn {
                 dims.name
             )));
         };
+        // the ensemble keeps its one stacked Adam: the base DQN's other options do not apply
+        if cfg.optimizer != crate::algorithms::dqn::DqnOptimizer::Adam {
+            return Err(RlError::config(
+                "agent.optimizer: sunrise-dqn trains its ensemble with Adam only",
+            ));
+        }
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let q = EnsembleQNetwork::new(
             ensemble.members,

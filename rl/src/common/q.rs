@@ -270,7 +270,7 @@ pub struct TdStep {
 #[allow(clippy::too_many_arguments)]
 pub fn td_step(
     q: &mut QNetwork,
-    opt: &mut nn::Adam,
+    opt: &mut impl nn::Optimizer,
     x: &Tensor,
     actions: &[usize],
     targets: Vec<f32>,
@@ -278,7 +278,6 @@ pub fn td_step(
     weights: Option<&Tensor>,
     max_grad_norm: f64,
 ) -> TdStep {
-    use nn::Optimizer;
     let b = actions.len();
     let (mut grads, report) = {
         let mut g = Graph::new();
