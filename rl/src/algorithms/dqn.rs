@@ -28,7 +28,7 @@ use crate::common::q::{
 };
 use crate::common::{load_net, save_net};
 use crate::learner::{Clock, Mode, OffPolicyLearner, Policy, UpdateContext};
-use crate::replay::{ActionCoding, Batch, Columns};
+use crate::replay::{ActionCoding, Batch, Columns, Replay};
 use crate::trainer::EnvDims;
 
 /// Defaults: the settings verified on CartPole in algorithms.md §21.
@@ -47,8 +47,16 @@ pub struct DqnConfig {
     pub adam_eps: f64,
     /// γ, the discount factor in [0, 1] (default 0.99).
     pub gamma: f64,
-    /// Transitions per update (default 128).
+    /// Samples per update (default 128): transitions, or with `sequential = k > 1` windows of
+    /// k transitions each.
     pub batch_size: usize,
+    /// "Sequential state" sampling (Kumar 2020, IB thesis Tables 4.17/4.18: training on k
+    /// consecutive transitions), TOML `sequential = k`: each update's minibatch is
+    /// `batch_size` windows of k consecutive transitions of one episode
+    /// ([`Replay::sample_sequences`]), batch_size · k transitions. The minibatch counts
+    /// windows, not transitions, because the thesis varies k and the minibatch size
+    /// independently. Default 1: ordinary uniform sampling. Not with prioritised replay.
+    pub sequential: usize,
     /// The TD penalty ℓ (default Huber).
     pub loss: TdLoss,
     /// How the target network follows (default: a hard copy every 500 env steps).
@@ -72,6 +80,7 @@ impl Default for DqnConfig {
             adam_eps: 1e-8,
             gamma: 0.99,
             batch_size: 128,
+            sequential: 1,
             loss: TdLoss::Huber,
             target: TargetUpdate::Hard { period: 500 },
             double: false,
@@ -114,6 +123,9 @@ impl DqnConfig {
         }
         if self.batch_size == 0 {
             return bad("batch_size", "must be >= 1");
+        }
+        if self.sequential == 0 {
+            return bad("sequential", "must be >= 1 (1: ordinary sampling)");
         }
         if self.max_grad_norm.is_nan() || self.max_grad_norm < 0.0 {
             return bad("max_grad_norm", "must be >= 0 (0: no clipping)");
@@ -385,6 +397,18 @@ impl OffPolicyLearner for Dqn {
         Dqn::learn(self, batch)
     }
 
+    fn update(&mut self, replay: &mut Replay, ctx: UpdateContext, rng: &mut Xoshiro256PlusPlus) {
+        let batch = match self.cfg.sequential {
+            // the trait's update, as every other learner samples
+            1 => replay.sample(self.cfg.batch_size, rng),
+            // the thesis's "sequential state": batch_size windows of k consecutive rows (no
+            // priorities: resolving a run config refuses PER with it)
+            k => replay.sample_sequences(self.cfg.batch_size, k, rng),
+        };
+        let td = OffPolicyLearner::learn(self, &batch, ctx, rng);
+        replay.update_priorities(&batch.slots, &td);
+    }
+
     fn after_step(&mut self, clock: Clock, episode_ended: bool) {
         maybe_hard_copy(
             &mut self.target_q,
@@ -434,8 +458,26 @@ fn build(
     })
 }
 
-use crate::registry::{ALL_DELAYS, Actions, Algorithm, resolve_typed};
+use crate::registry::{ALL_DELAYS, Actions, Algorithm, resolve_typed, typed};
 use crate::trainer::OffPolicyConfig;
+
+/// The typed round trip of DQN's run config, and the one check that needs both tables:
+/// sequential sampling (`agent.sequential > 1`) draws windows, which prioritised replay's
+/// per-row priorities and importance weights do not describe, so `[trainer.per]` with it is
+/// refused.
+fn resolve(
+    trainer: &toml::Table,
+    agent: &toml::Table,
+) -> Result<(toml::Table, toml::Table), RlError> {
+    let (t, a) = resolve_typed::<OffPolicyConfig, DqnConfig>(trainer, agent)?;
+    let (l, d): (OffPolicyConfig, DqnConfig) = (typed(&t, "[trainer]")?, typed(&a, "[agent]")?);
+    if d.sequential > 1 && l.per.is_some() {
+        return Err(RlError::config(
+            "agent.sequential > 1 samples windows of transitions, which prioritised replay ([trainer.per]) cannot weight: use one or the other",
+        ));
+    }
+    Ok((t, a))
+}
 
 /// The registry entry `dqn`.
 pub static DQN: Algorithm = Algorithm {
@@ -445,7 +487,7 @@ pub static DQN: Algorithm = Algorithm {
     actions: Actions::Discrete,
     delays: ALL_DELAYS,
     envs: &[],
-    resolve: resolve_typed::<OffPolicyConfig, DqnConfig>,
+    resolve,
     build,
 };
 
@@ -458,7 +500,7 @@ pub static DDQN: Algorithm = Algorithm {
     actions: Actions::Discrete,
     delays: ALL_DELAYS,
     envs: &[],
-    resolve: resolve_typed::<OffPolicyConfig, DqnConfig>,
+    resolve,
     build,
 };
 
@@ -471,6 +513,6 @@ pub static A_DQN: Algorithm = Algorithm {
     actions: Actions::Discrete,
     delays: ALL_DELAYS,
     envs: &[],
-    resolve: resolve_typed::<OffPolicyConfig, DqnConfig>,
+    resolve,
     build,
 };

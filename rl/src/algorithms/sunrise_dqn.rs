@@ -95,6 +95,11 @@ impl SunriseDqn {
                 "agent.optimizer: sunrise-dqn trains its ensemble with Adam only",
             ));
         }
+        if cfg.sequential != 1 {
+            return Err(RlError::config(
+                "agent.sequential: sunrise-dqn samples single transitions (sequential = 1)",
+            ));
+        }
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let q = EnsembleQNetwork::new(
             ensemble.members,

@@ -782,6 +782,63 @@ impl Replay {
         b
     }
 
+    /// "Sequential state" sampling (Kumar 2020, the IB thesis's Tables 4.17/4.18: training on
+    /// k consecutive transitions): `windows` windows of `k` consecutive rows of one episode,
+    /// concatenated window by window (so up to `windows · k` samples, each with the declared
+    /// columns and its own n-step return, as [`Replay::sample`] gives them).
+    ///
+    /// A window's start is drawn uniformly among the available rows, as `sample` draws; the
+    /// window is then the `k` available rows of that episode from there, shifted back where
+    /// fewer than `k` follow: start = max(first, min(l, last − k + 1)) over the run of
+    /// available rows [first, last] around the drawn row l. It is shorter than `k` only when
+    /// that run is. Windows therefore never cross an episode's end, a row still waiting for
+    /// its n-step window (the write head) or a row whose history was overwritten.
+    ///
+    /// Panics with no available row, `k` = 0 or under prioritised replay (whose priorities
+    /// and weights are per row; run configs refuse the combination).
+    #[track_caller]
+    pub fn sample_sequences(&mut self, windows: usize, k: usize, rng: &mut impl Rng) -> Batch {
+        assert!(k >= 1, "Replay::sample_sequences: windows need k >= 1 rows");
+        assert!(
+            self.per.is_none(),
+            "Replay::sample_sequences: prioritised replay samples rows, not windows"
+        );
+        assert!(
+            self.available > 0,
+            "Replay::sample_sequences: no row is available yet"
+        );
+        let (lo, n) = (self.oldest(), self.len as u64);
+        let k = k as u64;
+        let available = |l: u64| self.flags[self.slot(l)] & AVAILABLE != 0;
+        let mut slots = Vec::with_capacity(windows * k as usize);
+        let mut drawn = 0;
+        while drawn < windows {
+            let l = lo + rng.random_range(0..n);
+            if !available(l) {
+                continue;
+            }
+            drawn += 1;
+            let e = self.episode(self.episode_of[self.slot(l)]);
+            // forwards up to k rows within the episode's available run, then backwards
+            // for the rest (never before the episode's first row or the oldest kept one)
+            let mut last = l;
+            while last - l + 1 < k && last < e.last() && available(last + 1) {
+                last += 1;
+            }
+            let mut first = l;
+            while last - first + 1 < k && first > e.first.max(lo) && available(first - 1) {
+                first -= 1;
+            }
+            slots.extend((first..=last).map(|r| self.slot(r)));
+        }
+        let lengths = self.cfg.n_step_uniform.then(|| {
+            (0..slots.len())
+                .map(|_| 1 + rng.random_range(0..self.cfg.n_step as u64))
+                .collect::<Vec<_>>()
+        });
+        self.gather_lengths(&slots, lengths.as_deref())
+    }
+
     fn refresh_ranks(&mut self) {
         let flags = &self.flags;
         let per = self.per.as_mut().expect("prioritised");
