@@ -165,14 +165,22 @@ momentum = 0.9"#,
 /// Prioritised replay with sequential sampling is refused when the run config resolves.
 #[test]
 fn per_with_sequential_sampling_is_refused() {
-    let mut cfg = RunConfig::preset("dqn", "cartpole").unwrap();
-    cfg.set_agent("sequential", 2);
-    cfg.set_trainer("per", toml::Value::Table(toml::Table::new()));
-    let err = cfg.resolve().expect_err("must refuse").to_string();
-    assert!(
-        err.contains("agent.sequential") && err.contains("trainer.per"),
-        "{err}"
-    );
+    for algo in ["dqn", "ddqn", "a-dqn"] {
+        let mut cfg = RunConfig::preset(algo, "cartpole").unwrap();
+        cfg.set_agent("sequential", 2);
+        cfg.set_trainer("per", toml::Value::Table(toml::Table::new()));
+        let err = cfg.resolve().expect_err("must refuse").to_string();
+        assert!(
+            err.contains("agent.sequential") && err.contains("trainer.per"),
+            "{algo}: {err}"
+        );
+    }
+    // the thesis's preset takes the three keys
+    let mut cfg = RunConfig::preset("ddqn", "ib:setpoint=100,actions=discrete").unwrap();
+    cfg.set_agent("sequential", 4);
+    cfg.set_agent("hidden", toml::Value::Array(vec![]));
+    cfg.resolve().unwrap();
+    cfg.build().unwrap();
     // either alone is fine
     let mut cfg = RunConfig::preset("dqn", "cartpole").unwrap();
     cfg.set_agent("sequential", 2);
