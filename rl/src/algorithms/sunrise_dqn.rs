@@ -89,6 +89,17 @@ impl SunriseDqn {
                 dims.name
             )));
         };
+        // the ensemble keeps its one stacked Adam: the base DQN's other options do not apply
+        if cfg.optimizer != crate::algorithms::dqn::DqnOptimizer::Adam {
+            return Err(RlError::config(
+                "agent.optimizer: sunrise-dqn trains its ensemble with Adam only",
+            ));
+        }
+        if cfg.sequential != 1 {
+            return Err(RlError::config(
+                "agent.sequential: sunrise-dqn samples single transitions (sequential = 1)",
+            ));
+        }
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let q = EnsembleQNetwork::new(
             ensemble.members,

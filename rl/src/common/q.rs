@@ -147,7 +147,8 @@ impl_module!(QNetwork<T> { trunk, value });
 
 impl<T: Float> QNetwork<T> {
     /// A Q-network `input` → `hidden` → `actions` (ReLU between layers, PyTorch's default init),
-    /// with a value head V(s) on the last hidden features when `dueling`.
+    /// with a value head V(s) on the last hidden features when `dueling`. An empty `hidden` is
+    /// a linear Q-network (one layer, no ReLU), whose value head then sits on the input.
     pub fn new(
         input: usize,
         actions: usize,
@@ -269,7 +270,7 @@ pub struct TdStep {
 #[allow(clippy::too_many_arguments)]
 pub fn td_step(
     q: &mut QNetwork,
-    opt: &mut nn::Adam,
+    opt: &mut impl nn::Optimizer,
     x: &Tensor,
     actions: &[usize],
     targets: Vec<f32>,
@@ -277,7 +278,6 @@ pub fn td_step(
     weights: Option<&Tensor>,
     max_grad_norm: f64,
 ) -> TdStep {
-    use nn::Optimizer;
     let b = actions.len();
     let (mut grads, report) = {
         let mut g = Graph::new();
