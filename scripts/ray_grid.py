@@ -2,6 +2,7 @@
 """Run a delayrl reproduction's cells as Ray tasks, then merge them into its table.
 
     python scripts/ray_grid.py NAME --out DIR [--quick] [--seeds N]
+                               [--table T] [--protocol P]
                                [--address ADDR] [--delayrl PATH] [--cpus-per-cell C]
                                [--retries R]
 
@@ -64,6 +65,8 @@ def parse_args(argv):
     p.add_argument("--out", required=True, help="the grid's folder (shared by every node)")
     p.add_argument("--quick", action="store_true", help="the minutes-long version")
     p.add_argument("--seeds", type=int, help="seeds per cell group")
+    p.add_argument("--table", help="ib-thesis: the thesis table (4.1 … 4.21, all, protocol)")
+    p.add_argument("--protocol", help="ib-thesis: thesis or corrected")
     p.add_argument("--address", help="the Ray cluster (auto, HOST:PORT, ray://…, local)")
     p.add_argument("--num-cpus", type=int, help="CPUs of a new local cluster (--address local)")
     p.add_argument("--delayrl", help="path of the delayrl binary on every node")
@@ -101,6 +104,9 @@ def grid_flags(a):
     flags = ["--quick"] if a.quick else []
     if a.seeds is not None:
         flags += ["--seeds", str(a.seeds)]
+    for key in ("table", "protocol"):
+        if getattr(a, key) is not None:
+            flags += [f"--{key}", getattr(a, key)]
     return flags
 
 

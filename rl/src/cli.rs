@@ -51,9 +51,14 @@ enum Command {
         /// Seeds per cell group (default: the reproduction's).
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         seeds: Option<u64>,
-        /// ib-thesis: episodes per model (overrides --quick).
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
-        episodes: Option<u64>,
+        /// ib-thesis: which thesis table, 4.1 … 4.21, all, or protocol (the protocol study);
+        /// default 4.21.
+        #[arg(long)]
+        table: Option<String>,
+        /// ib-thesis: thesis (what its code does: time limit terminal, its target cadence, seed
+        /// 123) or corrected (the default: truncation bootstrapped, 5 seeds).
+        #[arg(long)]
+        protocol: Option<String>,
         /// Output folder (default delayrl-runs/NAME or delayrl-runs/NAME-quick).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -534,10 +539,7 @@ fn default_job() -> ExitCode {
         Err(e) => return fail(e),
     };
     let req = crate::reproduce::GridRun {
-        options: crate::reproduce::GridOptions {
-            quick: false,
-            seeds: None,
-        },
+        options: crate::reproduce::GridOptions::default(),
         out: out.clone(),
         jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
         shard: None,
@@ -611,7 +613,8 @@ where
             experiment,
             quick,
             seeds,
-            episodes,
+            table,
+            protocol,
             out,
             jobs,
             shard,
@@ -633,26 +636,18 @@ where
                     if quick { "-quick" } else { "" }
                 ))
             };
-            if tensorboard && matches!(experiment.as_str(), "ib-thesis" | "belief-models") {
+            if tensorboard && experiment == "belief-models" {
                 return fail(format!(
                     "--tensorboard is for the grid reproductions ({experiment} runs outside the grid)"
                 ));
             }
-            if experiment == "ib-thesis" {
-                let episodes = episodes.unwrap_or(if quick { 200 } else { 1_000 });
-                let out = out.unwrap_or_else(default_out);
-                let mode = if force {
-                    OutMode::Force
-                } else {
-                    OutMode::Fresh
-                };
-                return table_written(
-                    crate::reproduce::ib_thesis(&out, episodes, mode, progress),
-                    &out,
-                );
-            }
             if experiment == "belief-models" {
-                if episodes.is_some() || seeds.is_some() || shard.is_some() || cell.is_some() {
+                if table.is_some()
+                    || protocol.is_some()
+                    || seeds.is_some()
+                    || shard.is_some()
+                    || cell.is_some()
+                {
                     return fail(
                         "belief-models measures inference times in one process: it takes --quick, --out and --force only",
                     );
@@ -669,14 +664,11 @@ where
                 Ok(r) => r,
                 Err(e) => return fail(e),
             };
-            if episodes.is_some() {
-                return fail(
-                    "--episodes is for ib-thesis; the grid reproductions take --quick and --seeds",
-                );
-            }
             let options = crate::reproduce::GridOptions {
                 quick,
                 seeds: seeds.map(|s| s as usize),
+                table,
+                protocol,
             };
             if list_cells {
                 return match crate::reproduce::list_cells(r, &options) {

@@ -634,10 +634,7 @@ fn ars_lqr_reports_the_riccati_optimum_beside_the_learned_policy() {
 fn sunrise_gym_is_sac_against_sunrise_on_the_same_settings_clean_and_noisy() {
     // the full grid: 3 tasks × {sac, sunrise-sac} × the reference's 4 seeds × {clean, noisy}
     let r = rl::reproduce::reproduction("sunrise-gym").unwrap();
-    let opts = rl::reproduce::grid::GridOptions {
-        quick: false,
-        seeds: None,
-    };
+    let opts = rl::reproduce::grid::GridOptions::default();
     let cells = (r.cells)(&opts).unwrap();
     assert_eq!(cells.len(), 48);
     let mut seeds: Vec<u64> = cells.iter().map(|c| c.config().unwrap().seed()).collect();
@@ -687,8 +684,8 @@ fn the_dtcorl_tables_have_the_papers_rows_and_columns() {
     use rl::reproduce::GridOptions;
     use rl::reproduce::dtcorl::{data_cells, data_table, mujoco_cells, mujoco_table};
     let opts = GridOptions {
-        quick: false,
         seeds: Some(2),
+        ..GridOptions::default()
     };
     let paper: serde_json::Value = serde_json::from_str(include_str!(
         "../data/paper-tables/dtcorl_d4rl_mujoco_normalized_table2.json"

@@ -181,12 +181,19 @@ impl Cell {
 }
 
 /// The options every reproduction takes.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct GridOptions {
     /// The minutes-long version (smaller budgets, fewer seeds), said in the table's header.
     pub quick: bool,
     /// Seeds per cell group (None: the reproduction's default).
     pub seeds: Option<usize>,
+    /// `--table`: which of the paper's tables (for reproductions listing `table` in
+    /// [`super::Reproduction::takes`]; `ib-thesis`: 4.1 … 4.21, all, protocol).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<String>,
+    /// `--protocol`: whose protocol (`ib-thesis`: thesis or corrected).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<String>,
 }
 
 /// What a finished cell left in its folder.
@@ -200,6 +207,9 @@ pub struct CellOutcome {
     pub summary: Summary,
     /// Every evaluation of the run, in step order (the `eval` lines of its metrics.jsonl).
     pub evals: Vec<Evaluation>,
+    /// Every training episode's return (the env's own rewards), in order (the `episode`
+    /// lines of its metrics.jsonl).
+    pub episode_returns: Vec<f64>,
 }
 
 impl CellOutcome {
@@ -613,11 +623,13 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
         let summary: Summary = crate::checkpoint::load_json(&dir.join("summary.json"))?;
         let text =
             fs::read_to_string(dir.join("metrics.jsonl")).map_err(|e| RlError::io(&dir, e))?;
-        let mut evals = Vec::new();
+        let (mut evals, mut episode_returns) = (Vec::new(), Vec::new());
         for line in text.lines() {
             let v: serde_json::Value = serde_json::from_str(line)
                 .map_err(|e| RlError::config(format!("{}: {e}", dir.display())))?;
-            if v["kind"] == "eval" {
+            if v["kind"] == "episode" {
+                episode_returns.push(v["return"].as_f64().unwrap_or(f64::NAN));
+            } else if v["kind"] == "eval" {
                 evals.push(serde_json::from_value(v).map_err(|e| {
                     RlError::config(format!("{}: metrics.jsonl: {e}", dir.display()))
                 })?);
@@ -628,6 +640,7 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
             labels: c.labels.clone(),
             summary,
             evals,
+            episode_returns,
         });
     }
     Ok(out)

@@ -26,7 +26,6 @@ use crate::RlError;
 use crate::run::Progress;
 pub use belief_models::belief_models;
 pub use grid::{Cell, CellOutcome, GridFile, GridOptions, Shard};
-pub use ib_thesis::ib_thesis;
 pub use table::ReproTable;
 
 /// A registered reproduction: its grid and its table.
@@ -40,99 +39,140 @@ pub struct Reproduction {
     pub cells: fn(&GridOptions) -> Result<Vec<Cell>, RlError>,
     /// The table built from the finished cells' outcomes.
     pub table: fn(&GridOptions, &[CellOutcome]) -> Result<ReproTable, RlError>,
+    /// The options beyond `--quick` and `--seeds` it takes (`table`, `protocol`); the others
+    /// refuse them.
+    pub takes: &'static [&'static str],
 }
 
-/// Every grid reproduction (`ib-thesis` runs its own sequential protocol: ib_thesis.rs;
-/// `belief-models` measures wall-clock times: belief_models.rs).
+impl Reproduction {
+    /// An error naming the first option given that this reproduction does not take.
+    pub fn check_options(&self, options: &GridOptions) -> Result<(), RlError> {
+        for (key, given) in [
+            ("table", options.table.is_some()),
+            ("protocol", options.protocol.is_some()),
+        ] {
+            if given && !self.takes.contains(&key) {
+                return Err(RlError::config(format!(
+                    "--{key} is not an option of {} (ib-thesis takes it)",
+                    self.name
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Every grid reproduction (`belief-models` measures wall-clock times: belief_models.rs).
 pub static REPRODUCTIONS: &[Reproduction] = &[
     Reproduction {
         name: "delayed-pendulum",
         summary: "the default job: delay-free SAC vs A-SAC, BPQL and AD-SAC at Δ = 10 on Pendulum (about 3 minutes on 2 cores)",
         cells: demo::cells,
         table: demo::table,
+        takes: &[],
     },
     Reproduction {
         name: "adrl-toy",
         summary: "AD-RL's tabular study: A-QL vs AD-QL(0/5) on the toy MDPs, Δ = 10, 100 seeds",
         cells: adrl::toy_cells,
         table: adrl::toy_table,
+        takes: &[],
     },
     Reproduction {
         name: "adrl-acrobot",
         summary: "A-DQN vs AD-DQN on delayed Acrobot, Δ ∈ {5, 10, 25, 50}, deterministic and stochastic",
         cells: adrl::acrobot_cells,
         table: adrl::acrobot_table,
+        takes: &[],
     },
     Reproduction {
         name: "adrl-mujoco",
         summary: "the AD-RL table: A-SAC, DC/AC, DIDA, BPQL, AD-SAC × hopper, walker2d, halfcheetah × Δ 5/25/50, normalised",
         cells: adrl::mujoco_cells,
         table: adrl::mujoco_table,
+        takes: &[],
     },
     Reproduction {
         name: "vdpo-mujoco",
         summary: "the VDPO table: the AD-RL methods and VDPO × hopper, walker2d, halfcheetah × Δ 5/25/50, normalised",
         cells: vdpo_dfbt::vdpo_mujoco_cells,
         table: vdpo_dfbt::vdpo_mujoco_table,
+        takes: &[],
     },
     Reproduction {
         name: "vdpo-steps",
         summary: "VDPO's sample efficiency: environment steps until each method's return reaches delay-free SAC's, Δ = 5",
         cells: vdpo_dfbt::vdpo_steps_cells,
         table: vdpo_dfbt::vdpo_steps_table,
+        takes: &[],
     },
     Reproduction {
         name: "dfbt-deterministic",
         summary: "the DFBT-SAC table: A-SAC, BPQL, AD-SAC, D-SAC, DFBT-SAC × walkers × constant Δ 8/32/128, with its datasets and beliefs as cells",
         cells: vdpo_dfbt::dfbt_deterministic_cells,
         table: vdpo_dfbt::dfbt_deterministic_table,
+        takes: &[],
     },
     Reproduction {
         name: "ars-lqr",
         summary: "ARS V1-t on the LQR against the Riccati optimum: final cost and the samples until within 5 %",
         cells: ars::lqr_cells,
         table: ars::lqr_table,
+        takes: &[],
     },
     Reproduction {
         name: "ars-walkers",
         summary: "the ARS Table 2 analogue: maximum average reward of V1, V1-t, V2, V2-t on hopper, walker2d, halfcheetah",
         cells: ars::walkers_cells,
         table: ars::walkers_table,
+        takes: &[],
     },
     Reproduction {
         name: "ars-seeds",
         summary: "ARS over 100 seeds (V2-t on the hopper): percentiles of the final evaluation, median curve with percentile bands",
         cells: ars::seeds_cells,
         table: ars::seeds_table,
+        takes: &[],
     },
     Reproduction {
         name: "sunrise-gym",
         summary: "the SUNRISE Table 1: SAC vs SUNRISE-SAC at 200k steps on hopper, walker2d, halfcheetah, and with noisy rewards r + N(0, 1)",
         cells: sunrise::gym_cells,
         table: sunrise::gym_table,
+        takes: &[],
     },
     Reproduction {
         name: "dtcorl-mujoco",
         summary: "the DT-CORL Table 2: IQL, CQL, Belief-IQL, Belief-CQL, DT-CORL × walkers × our medium / medium-expert / medium-replay / expert datasets × Δ 4/8/16 and U(1, k), normalised scores, with the datasets and beliefs as cells",
         cells: dtcorl::mujoco_cells,
         table: dtcorl::mujoco_table,
+        takes: &[],
     },
     Reproduction {
         name: "dtcorl-data",
         summary: "the DT-CORL Table 4: DT-CORL, Belief-CQL, Aug-CQL with 25/50/75/100 % of halfcheetah-medium, Δ = 8",
         cells: dtcorl::data_cells,
         table: dtcorl::data_table,
+        takes: &[],
+    },
+    Reproduction {
+        name: "ib-thesis",
+        summary: "Kumar's Industrial Benchmark thesis, Tables 4.1–4.21 (--table 4.N | all | protocol; default 4.21), DQN/DDQN in the thesis's protocol or ours (--protocol thesis | corrected)",
+        cells: ib_thesis::cells,
+        table: ib_thesis::table,
+        takes: &["table", "protocol"],
     },
     Reproduction {
         name: "dfbt-stochastic",
         summary: "the DFBT-SAC table under stochastic delays Δ ~ U(1, k), k = 8/32/128",
         cells: vdpo_dfbt::dfbt_stochastic_cells,
         table: vdpo_dfbt::dfbt_stochastic_table,
+        takes: &[],
     },
 ];
 
 /// The registered reproduction `name`; an [`RlError::Config`] listing the known names
-/// otherwise (`ib-thesis` and `belief-models` included, though they are not grids).
+/// otherwise (`belief-models` included, though it is not a grid).
 pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
     REPRODUCTIONS
         .iter()
@@ -141,7 +181,7 @@ pub fn reproduction(name: &str) -> Result<&'static Reproduction, RlError> {
             let names: Vec<&str> = REPRODUCTIONS
                 .iter()
                 .map(|r| r.name)
-                .chain(["ib-thesis", "belief-models"])
+                .chain(["belief-models"])
                 .collect();
             RlError::config(format!(
                 "unknown reproduction `{name}` (known: {})",
@@ -197,6 +237,7 @@ fn grid_file(r: &Reproduction, options: &GridOptions, cells: &[Cell]) -> GridFil
 /// Runs a reproduction's cells (all, a shard or one) and, when every cell is finished,
 /// writes its table.
 pub fn run(r: &Reproduction, req: &GridRun) -> Result<GridResult, RlError> {
+    r.check_options(&req.options)?;
     let mut cells = (r.cells)(&req.options)?;
     if req.tensorboard {
         for c in &mut cells {
@@ -326,5 +367,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<ReproTable, RlError> {
 
 /// `--list-cells`: one JSON line per cell.
 pub fn list_cells(r: &Reproduction, options: &GridOptions) -> Result<Vec<String>, RlError> {
+    r.check_options(options)?;
     Ok(grid::list_lines(&(r.cells)(options)?))
 }

@@ -499,13 +499,10 @@ fn unavailable_rows(
     columns: &[&str],
     label: impl Fn(&PaperRow) -> String,
 ) -> Vec<TableRow> {
-    let ours: Vec<String> = tasks(&GridOptions {
-        quick: false,
-        seeds: None,
-    })
-    .iter()
-    .map(|t| paper_task(t, version))
-    .collect();
+    let ours: Vec<String> = tasks(&GridOptions::default())
+        .iter()
+        .map(|t| paper_task(t, version))
+        .collect();
     rows.iter()
         .filter(|r| !ours.iter().any(|t| t == row_task(r)))
         .map(|r| TableRow {
