@@ -372,6 +372,12 @@ pub struct Summary {
     pub firewall: String,
     /// The delayrl version (`CARGO_PKG_VERSION`) that wrote the summary.
     pub delayrl_version: String,
+    /// The first evaluation step at which a network parameter was NaN or ±∞ (the learner
+    /// diverged): from there on no checkpoint is written (one cannot hold them), the run
+    /// goes on to its budget, and its numbers are those of the diverged network. None: it
+    /// never diverged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged_at: Option<u64>,
 }
 
 /// How to treat an existing output folder.
@@ -693,6 +699,7 @@ pub fn execute_with(
     }
     let show_lines = progress == Progress::Bar && bar.is_hidden();
     let start = Instant::now();
+    let mut diverged_at: Option<u64> = None;
     learner.run_until(total, &mut |t, ev| {
         match ev {
             Event::Step => {
@@ -752,10 +759,26 @@ pub fn execute_with(
                         .map_err(|e| RlError::config(format!("curve.svg: {e}")))?;
                     nn::write_atomic(&files.path("curve.svg"), svg.as_bytes())?;
                     let wall = wall_before + start.elapsed().as_secs_f64();
-                    write_dir_atomic(&files.path("checkpoint"), |dir| {
+                    let saved = write_dir_atomic(&files.path("checkpoint"), |dir| {
                         t.save_checkpoint(dir)?;
                         save_json(&RunProgress { wall_seconds: wall }, &dir.join("run.json"))
-                    })?;
+                    });
+                    match saved {
+                        // a diverged network cannot be checkpointed: a result, not an error
+                        // (a grid of ablations has rows that diverge), so say it and go on
+                        Err(RlError::Nn(nn::NnError::NonFinite { name })) => {
+                            if diverged_at.is_none() {
+                                diverged_at = Some(eval.step);
+                                if progress == Progress::Bar {
+                                    eprintln!(
+                                        "{}: diverged at step {} ({name} is not finite): no more checkpoints; summary.json records it",
+                                        cfg.algo, eval.step
+                                    );
+                                }
+                            }
+                        }
+                        other => other?,
+                    }
                 }
                 let msg = format!("eval {:.1} ± {:.1}", eval.mean, eval.std);
                 if show_lines {
@@ -815,6 +838,7 @@ pub fn execute_with(
         start: cfg.start_policy()?.to_string(),
         firewall,
         delayrl_version: env!("CARGO_PKG_VERSION").into(),
+        diverged_at,
     };
     nn::write_atomic(
         &files.path("summary.json"),

@@ -560,3 +560,49 @@ fn the_readme_config_example_runs() {
         assert!(resolved.contains(needle), "`{needle}` not in\n{resolved}");
     }
 }
+
+/// A learner that diverges is a result, not a crash: the run goes to its budget without
+/// checkpoints from the first evaluation whose network holds NaN or ±∞, and summary.json
+/// says where (a grid of ablations, e.g. the IB thesis's SGD rows, keeps its other cells).
+#[test]
+fn a_diverged_run_finishes_and_says_where_it_diverged() {
+    let dir = scratch("diverged");
+    // SGD with momentum at an absurd learning rate: the weights overflow within the first updates
+    let cfg = write_config(
+        &dir,
+        &format!(
+            "{SMALL_DQN}lr = 1e6\nloss = \"mse\"\nmax_grad_norm = 0.0\noptimizer = {{ kind = \"sgd\", momentum = 0.9 }}\n"
+        ),
+    );
+    let out = dir.join("run");
+    let (code, _, stderr) = delayrl(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--steps",
+        "3000",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("diverged at step 1000"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["diverged_at"], 1000);
+    assert_eq!(summary["steps"], 3000);
+    // no checkpoint holds the diverged network (the first evaluation was already past it)
+    assert!(!out.join("checkpoint").exists());
+    // a run that did not diverge has no such key
+    let (code, _, stderr) = delayrl(&[
+        "train",
+        "--config",
+        s(&write_config(&dir, SMALL_DQN)),
+        "--steps",
+        "1000",
+        "--out",
+        s(&dir.join("fine")),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let fine = fs::read_to_string(dir.join("fine/summary.json")).unwrap();
+    assert!(!fine.contains("diverged_at"), "{fine}");
+}

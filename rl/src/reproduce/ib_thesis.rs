@@ -720,6 +720,10 @@ fn row_cells(runs: &[&CellOutcome], thesis: Values) -> Vec<TableCell> {
             note: None,
         })
         .collect();
+    let diverged = runs
+        .iter()
+        .filter(|o| o.summary.diverged_at.is_some())
+        .count();
     cells.push(TableCell {
         ours: Stat::of(
             &runs
@@ -727,6 +731,8 @@ fn row_cells(runs: &[&CellOutcome], thesis: Values) -> Vec<TableCell> {
                 .map(|o| (o.seed(), o.summary.final_eval_mean / 100.0))
                 .collect::<Vec<_>>(),
         ),
+        // the network's weights went NaN (summary.json: diverged_at)
+        note: (diverged > 0).then(|| format!("diverged: {diverged} of {}", runs.len())),
         ..TableCell::default()
     });
     cells
