@@ -261,3 +261,39 @@ fn the_optimizer_key_spellings() {
     assert!(err.contains("agent.optimizer.momentum"), "{err}");
     assert!(read(r#"optimizer = { kind = "sgd", momentun = 0.9 }"#).is_err());
 }
+
+/// `loss = "mse_all_outputs"` is Keras's `mse` on full target vectors, the IB thesis code's
+/// `model.fit(x, y)`: y = Q(x, ·) with y_a replaced at the taken action, the mean over the
+/// batch and every output. Computed here that way, from the Q-values, and compared.
+#[test]
+fn mse_all_outputs_is_keras_fit_on_full_target_vectors() {
+    use autograd::Graph;
+    use rl::common::q::td_loss;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    let q = QNetwork::<f64>::new(5, 27, &[8], false, &mut rng);
+    let (b, actions) = (4, [0usize, 26, 13, 5]);
+    let x = Tensor::from_fn([b, 5], |i| (i as f64 * 0.37).sin());
+    let y = Tensor::from_fn([b, 1], |i| -(i as f64) - 0.5);
+    let mut g = Graph::inference();
+    let (xv, yv) = (g.constant(x.clone()), g.constant(y.clone()));
+    let (loss, _, _) = td_loss(&mut g, &q, xv, &actions, yv, TdLoss::MseAllOutputs, None);
+    let ours = g.item(loss);
+    let q_all = {
+        let qv = q.forward(&mut g, xv);
+        g.data(qv).to_vec()
+    };
+    // Keras: targets = predictions, except the taken action's entry; mean over b × 27
+    let mut keras = 0.0;
+    for i in 0..b {
+        for a in 0..27 {
+            let pred = q_all[i * 27 + a];
+            let target = if a == actions[i] { y.data()[i] } else { pred };
+            keras += (pred - target).powi(2);
+        }
+    }
+    keras /= (b * 27) as f64;
+    assert!(
+        (ours - keras).abs() <= 1e-12 * keras.abs().max(1.0),
+        "{ours} vs {keras}"
+    );
+}

@@ -317,6 +317,6 @@ pub fn ensemble_td_loss<'a, T: Float>(
     let idx: Vec<usize> = (0..n).flat_map(|_| actions.iter().copied()).collect();
     let q_a = g.gather_last(q_all, &idx);
     let td = g.sub(q_a, y);
-    let per_sample = td_penalty(g, td, loss);
+    let per_sample = td_penalty(g, td, q_all, loss);
     (weighted_sum(g, per_sample, w), td, q_a)
 }

@@ -25,6 +25,11 @@ pub enum TdLoss {
     Huber,
     /// The square δ².
     Mse,
+    /// Keras's `loss="mse"` on full target vectors (`model.fit(x, y)` with y = Q(x, ·) except
+    /// y_a at the taken action, the IB thesis's code): the mean of the squared errors over
+    /// all |A| outputs, whose other errors are 0, so δ² / |A| per sample. The same minimiser
+    /// as `mse`; the gradient is |A| times smaller, which matters for SGD, not for Adam.
+    MseAllOutputs,
 }
 
 /// How a target network follows its online network; TOML `{ kind = "hard", period = 500 }`,
@@ -217,8 +222,9 @@ pub fn epsilon_greedy(q: &QNetwork, x: &[f32], epsilon: f64, rng: &mut impl Rng)
     q.greedy(x)
 }
 
-/// Per-sample ℓ(δ): Huber with threshold 1 (½δ² inside, |δ| − ½ outside) or δ².
-pub fn td_penalty<T: Float>(g: &mut Graph<'_, T>, td: Var, loss: TdLoss) -> Var {
+/// Per-sample ℓ(δ): Huber with threshold 1 (½δ² inside, |δ| − ½ outside), δ², or δ² / |A|
+/// (`q_all` `[.., |A|]`: the Q-values the errors come from, whose last axis counts |A|).
+pub fn td_penalty<T: Float>(g: &mut Graph<'_, T>, td: Var, q_all: Var, loss: TdLoss) -> Var {
     match loss {
         TdLoss::Huber => {
             let a = g.abs(td);
@@ -229,6 +235,11 @@ pub fn td_penalty<T: Float>(g: &mut Graph<'_, T>, td: Var, loss: TdLoss) -> Var 
             g.where_(&inside, quad, lin)
         }
         TdLoss::Mse => g.square(td),
+        TdLoss::MseAllOutputs => {
+            let n = g.shape(q_all).last();
+            let sq = g.square(td);
+            g.mul_scalar(sq, T::from_f64(1.0 / n as f64))
+        }
     }
 }
 
@@ -246,7 +257,7 @@ pub fn td_loss<'a, T: Float>(
     let q_all = q.forward(g, x);
     let q_a = g.gather_last(q_all, actions);
     let td = g.sub(q_a, y);
-    let per_sample = td_penalty(g, td, loss);
+    let per_sample = td_penalty(g, td, q_all, loss);
     (
         crate::common::sac::weighted_mean(g, per_sample, weights),
         td,

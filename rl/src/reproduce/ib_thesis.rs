@@ -29,6 +29,11 @@
 //! protocol difference changed at a time, 5 seeds each, and the target cadences 1 / 2 / 5 in
 //! both protocols (the thesis's headline: copying every 1–2 episodes beats every 5).
 //!
+//! The loss is the thesis code's: Keras's `mse` on full target vectors, `model.fit(x, y)` with
+//! y = Q(x, ·) except at the taken action (`loss = "mse_all_outputs"`: δ² / 27 per sample), in
+//! both protocols; it is the stated loss as the code computes it, and with SGD (Tables 4.5/4.6)
+//! its 27 times smaller gradient decides between learning and diverging.
+//!
 //! Decisions where the thesis is silent (each also in the table's notes): PER's α and β are
 //! Schaul et al.'s 0.6 and 0.4 → 1; Tables 4.1, 4.17, 4.19 and 4.20 and Table 4.5's
 //! minibatch-512 row ran 100 episodes (Table 4.1 says it summarises 100 episodes, 4.17/4.19/4.20
@@ -568,6 +573,8 @@ fn cell(opts: &GridOptions, s: &Setup, t: Treatment, seed: u64) -> Result<Cell, 
     if s.prioritised {
         c.set_trainer("per", crate::registry::table_of(&PerConfig::default()));
     }
+    // the thesis code's Keras `fit` on full target vectors (TdLoss::MseAllOutputs)
+    c.set_agent("loss", "mse_all_outputs");
     c.set_agent("batch_size", s.batch as i64);
     let hidden: Vec<toml::Value> = s.hidden.iter().map(|&h| (h as i64).into()).collect();
     c.set_agent("hidden", toml::Value::Array(hidden));
@@ -809,7 +816,7 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
     let statistic = "Each statistic is the thesis's: mean, std, min and max over the run's training episodes (ε-greedy acting included) of the per-episode sum of rewards r = −(c + 3f), divided by 100. Our cells: that statistic's mean ± std over seeds, the thesis's number in parentheses; greedy eval: the final network's 10-episode greedy evaluation / 100 (the thesis has none).";
     let mut notes = vec![
         "Thesis figures: rl/data/paper-tables/ib_thesis_table_4_*.json (copies of ../shared/reference/paper-tables; paper-tables.md says how each was read and which cells are uncertain). The thesis's rows are one run each (its figures are 'a single best run for some hyper-parameter and average over five runs for others').".to_string(),
-        "Where the thesis is silent: PER's α = 0.6, β 0.4 → 1 (Schaul et al.); Tables 4.1, 4.17, 4.19, 4.20 and Table 4.5's minibatch-512 row ran 100 episodes (4.1 says it summarises 100 episodes, 4.17/4.19/4.20 repeat its rows, 4.21 labels the 512 row '(100 episodes)'); 'sequential state' k = minibatches of k consecutive transitions of one episode, the minibatch counting windows; 'long state' = the last 3 observations stacked (env option stack=3); the thesis code's one-episode-late target copy applied to every stated cadence.".to_string(),
+        "The loss is Keras's mse on full target vectors, as the thesis code's model.fit computes it (δ² / 27 per sample: agent.loss = \"mse_all_outputs\"). Where the thesis is silent: PER's α = 0.6, β 0.4 → 1 (Schaul et al.); Tables 4.1, 4.17, 4.19, 4.20 and Table 4.5's minibatch-512 row ran 100 episodes (4.1 says it summarises 100 episodes, 4.17/4.19/4.20 repeat its rows, 4.21 labels the 512 row '(100 episodes)'); 'sequential state' k = minibatches of k consecutive transitions of one episode, the minibatch counting windows; 'long state' = the last 3 observations stacked (env option stack=3); the thesis code's one-episode-late target copy applied to every stated cadence.".to_string(),
         "Our IB is the reference-exact Python IB (industrial-benchmark-python 2.0) drawing its own random numbers; the thesis used the same benchmark through its gym wrapper.".to_string(),
     ];
     if tables == [PROTOCOL_TABLE] {

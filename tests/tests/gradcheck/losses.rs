@@ -609,7 +609,7 @@ fn td_case(name: &str, dueling: bool, loss: TdLoss, weighted: bool, seed: u64) {
 fn dqn_td_loss() {
     let mut seed = 9600;
     for dueling in [false, true] {
-        for loss in [TdLoss::Huber, TdLoss::Mse] {
+        for loss in [TdLoss::Huber, TdLoss::Mse, TdLoss::MseAllOutputs] {
             for weighted in [false, true] {
                 let name = format!(
                     "TD loss ({loss:?}, {}, {})",

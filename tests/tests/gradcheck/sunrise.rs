@@ -174,7 +174,7 @@ fn ensemble_temperature_loss_wrt_every_log_alpha() {
 fn ensemble_td_loss_masked() {
     let mut seed = 9830;
     for dueling in [false, true] {
-        for loss in [TdLoss::Huber, TdLoss::Mse] {
+        for loss in [TdLoss::Huber, TdLoss::Mse, TdLoss::MseAllOutputs] {
             seed += 1;
             let name = format!("SUNRISE-DQN TD loss (dueling {dueling}, {loss:?})");
             let mut r = rng(seed);
