@@ -43,7 +43,8 @@ enum Command {
     /// writes table.md, table.json, report.html and every cell's run folder into --out.
     Reproduce {
         /// delayed-pendulum | adrl-toy | adrl-acrobot | adrl-mujoco | vdpo-mujoco | vdpo-steps |
-        /// dfbt-deterministic | dfbt-stochastic | belief-models | ib-thesis
+        /// dfbt-deterministic | dfbt-stochastic | belief-models | ib-thesis (--table, --protocol) | …
+        /// (an unknown name is an error that lists them all)
         experiment: String,
         /// The minutes-long version (smaller budgets and grids; the table's header says so).
         #[arg(long)]

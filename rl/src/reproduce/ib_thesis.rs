@@ -461,17 +461,11 @@ pub fn rows_of(id: &str) -> Vec<RowPlan> {
                 })
                 .collect();
             let (label, kind) = if id == "4.21" {
-                row_4_21(r)
+                let (name, kind) = row_4_21(r);
+                (format!("{name} ({})", printed.join(", ")), kind)
             } else {
-                (
-                    printed.join(", "),
-                    RowKind::Learned(setup_of(id, &r.labels)),
-                )
-            };
-            let label = if id == "4.21" {
-                format!("{label} ({})", printed.join(", "))
-            } else {
-                label
+                let kind = RowKind::Learned(setup_of(id, &r.labels));
+                (printed.join(", "), kind)
             };
             RowPlan {
                 table: id.into(),
@@ -944,7 +938,7 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
         protocol: vec![
             protocol_line,
             format!(
-                "Every row is the thesis's default DDQN (setpoint 100, minibatch 64, Dense 124-56 ReLU, Adam 1e-3, MSE, URB 50k, learning from 1,000 transitions, ε × 0.99 per episode to 0.001, target every 5 episodes, rewards / 100, 1,000 episodes of 1,000 steps{}) with what its labels name changed.",
+                "Every row is the thesis's default DDQN (setpoint 100, minibatch 64, Dense 124-56 ReLU, Adam 1e-3, MSE over the 27 outputs (Keras), URB 50k, learning from 1,000 transitions, ε × 0.99 per episode to 0.001, target every 5 episodes, rewards / 100, 1,000 episodes of 1,000 steps{}) with what its labels name changed.",
                 if opts.quick { "; --quick: at most 100 episodes per run" } else { "" }
             ),
             statistic.into(),
