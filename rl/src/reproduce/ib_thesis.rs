@@ -364,7 +364,7 @@ fn layers(n: u64) -> Vec<usize> {
 }
 
 /// The setup of row `labels` of thesis table `table` (not 4.21: its rows are other tables'
-/// rows, [`row_cells`]). Panics on labels the bundled tables do not have (a test walks them
+/// rows, [`rows_of`]). Panics on labels the bundled tables do not have (a test walks them
 /// all).
 pub fn setup_of(table: &str, labels: &Map<String, Value>) -> Setup {
     let mut s = Setup {
