@@ -345,7 +345,7 @@ fn quick_table_4_9_runs_end_to_end_in_under_a_minute() {
 /// updating step times the full run's steps. A calibration entry point, not a check:
 /// `cargo test --release -p delayrl --test ib_thesis -- --ignored --nocapture budget`.
 #[test]
-#[ignore]
+#[ignore = "calibration: measures the --table all budget, asserts nothing (docs/reproductions.md)"]
 fn budget_of_table_all() {
     let dir = scratch("ib_thesis", "budget");
     let grid = cells(&opts("all", Some("thesis"), false)).unwrap();

@@ -50,6 +50,7 @@ use serde_json::{Map, Value};
 use super::grid::{Cell, CellOutcome, GridOptions};
 use super::table::{CurveGroup, Published, ReproTable, Run, Series, Stat, TableCell, TableRow};
 use crate::RlError;
+use crate::learner::Evaluation;
 use crate::rollout::{FixedPolicy, run_fixed_policy};
 use crate::run::RunConfig;
 use crate::trainer::PerConfig;
@@ -150,6 +151,9 @@ pub const PROTOCOL_TABLE: &str = "protocol";
 pub struct ThesisTable {
     /// Where it is printed (`source.table` is the caption).
     pub source: Source,
+    /// What the thesis says of the table's setup (`agent`, `varied`, `input`, ...).
+    #[serde(default)]
+    pub settings: Map<String, Value>,
     /// Its label and value columns.
     pub columns: Columns,
     /// Its rows, in the printed order.
@@ -691,36 +695,34 @@ pub fn cells(opts: &GridOptions) -> Result<Vec<Cell>, RlError> {
 
 /// (mean, population std, min, max) of one run's training episodes, rewards / 100.
 fn episode_stats(o: &CellOutcome) -> [f64; 4] {
-    let r: Vec<f64> = o.episode_returns.iter().map(|r| r / 100.0).collect();
-    if r.is_empty() {
+    if o.episode_returns.is_empty() {
         return [f64::NAN; 4];
     }
-    let n = r.len() as f64;
-    let mean = r.iter().sum::<f64>() / n;
-    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let min = r.iter().copied().fold(f64::INFINITY, f64::min);
-    let max = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    [mean, std, min, max]
+    let e = Evaluation::of(0, o.episode_returns.iter().map(|r| r / 100.0).collect());
+    [e.mean, e.std, e.min, e.max]
 }
 
 /// The value columns: the thesis's four, then our greedy evaluation.
 const COLUMNS: [&str; 5] = ["Mean", "Std. Dev", "Min", "Max", "greedy eval (ours)"];
 
-/// The cells of a row: ours over seeds (four statistics and the greedy evaluation), the
-/// thesis's in parentheses.
-fn row_cells(runs: &[&CellOutcome], thesis: Values) -> Vec<TableCell> {
-    let mut cells: Vec<TableCell> = (0..4)
+/// The thesis's four columns: each statistic over seeds (from every seed's four), the
+/// thesis's number in parentheses.
+fn statistic_cells(per_seed: &[(u64, [f64; 4])], thesis: Values) -> Vec<TableCell> {
+    (0..4)
         .map(|k| TableCell {
-            ours: Stat::of(
-                &runs
-                    .iter()
-                    .map(|o| (o.seed(), episode_stats(o)[k]))
-                    .collect::<Vec<_>>(),
-            ),
+            ours: Stat::of(&per_seed.iter().map(|(s, v)| (*s, v[k])).collect::<Vec<_>>()),
             paper: thesis.get(k).map(|mean| Published { mean, std: None }),
             note: None,
         })
-        .collect();
+        .collect()
+}
+
+/// The cells of a learned row: ours over seeds (four statistics and the greedy evaluation),
+/// the thesis's in parentheses.
+fn row_cells(runs: &[&CellOutcome], thesis: Values) -> Vec<TableCell> {
+    let per_seed: Vec<(u64, [f64; 4])> =
+        runs.iter().map(|o| (o.seed(), episode_stats(o))).collect();
+    let mut cells = statistic_cells(&per_seed, thesis);
     let diverged = runs
         .iter()
         .filter(|o| o.summary.diverged_at.is_some())
@@ -792,13 +794,7 @@ fn random_cells(
             [r.return_mean, std, r.return_min, r.return_max].map(|x| x / 100.0),
         ));
     }
-    let mut cells: Vec<TableCell> = (0..4)
-        .map(|k| TableCell {
-            ours: Stat::of(&per_seed.iter().map(|(s, v)| (*s, v[k])).collect::<Vec<_>>()),
-            paper: thesis.get(k).map(|mean| Published { mean, std: None }),
-            note: None,
-        })
-        .collect();
+    let mut cells = statistic_cells(&per_seed, thesis);
     cells.push(TableCell::default());
     Ok(cells)
 }
@@ -859,22 +855,25 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
     let mut captions = Vec::new();
     let mut what = Vec::new();
     for id in &tables {
+        let thesis = thesis_table(id).expect("bundled");
         // the table's agent and what it varies, as the thesis states them
-        let json: Value =
-            serde_json::from_str(TABLES.iter().find(|t| t.0 == *id).expect("bundled").1)
-                .expect("bundled tables parse");
-        let settings = &json["settings"];
         let said: Vec<String> = ["agent", "varied", "input", "target_update", "setpoints"]
             .iter()
             .filter_map(|k| {
-                settings[k]
+                thesis
+                    .settings
+                    .get(*k)?
                     .as_str()
                     .map(|v| format!("{}: {v}", k.replace('_', " ")))
             })
             .collect();
         what.push(format!("Table {id}: {}.", said.join("; ")));
-        let caption = thesis_table(id).expect("bundled").source.table;
-        let caption = caption.split_whitespace().collect::<Vec<_>>().join(" ");
+        let caption = thesis
+            .source
+            .table
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ");
         captions.push(caption.clone());
         let mut group = Vec::new();
         for row in rows_of(id) {
