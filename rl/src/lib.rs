@@ -18,6 +18,7 @@ pub mod registry;
 pub mod render;
 pub mod replay;
 pub mod reproduce;
+pub mod return_map;
 pub mod rollout;
 pub mod run;
 pub mod schedule;

@@ -144,6 +144,7 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::iql::AUG_IQL,
     &crate::algorithms::iql::BELIEF_IQL,
     &crate::algorithms::dtcorl::DTCORL,
+    &crate::algorithms::tedrake_ac::TEDRAKE_AC,
 ];
 
 /// The algorithms registered at run time by [`register`], after the built-in [`ALGORITHMS`].

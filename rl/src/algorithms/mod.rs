@@ -18,4 +18,5 @@ pub mod iql;
 pub mod sac;
 pub mod sunrise_dqn;
 pub mod sunrise_sac;
+pub mod tedrake_ac;
 pub mod vdpo;

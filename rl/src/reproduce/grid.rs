@@ -210,6 +210,10 @@ pub struct CellOutcome {
     /// Every training episode's return (the env's own rewards), in order (the `episode`
     /// lines of its metrics.jsonl).
     pub episode_returns: Vec<f64>,
+    /// Every training episode's length in steps, in the same order.
+    pub episode_lengths: Vec<u64>,
+    /// The cell's run folder (for tables that read its checkpoint).
+    pub dir: PathBuf,
 }
 
 impl CellOutcome {
@@ -623,12 +627,14 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
         let summary: Summary = crate::checkpoint::load_json(&dir.join("summary.json"))?;
         let text =
             fs::read_to_string(dir.join("metrics.jsonl")).map_err(|e| RlError::io(&dir, e))?;
-        let (mut evals, mut episode_returns) = (Vec::new(), Vec::new());
+        let (mut evals, mut episode_returns, mut episode_lengths) =
+            (Vec::new(), Vec::new(), Vec::new());
         for line in text.lines() {
             let v: serde_json::Value = serde_json::from_str(line)
                 .map_err(|e| RlError::config(format!("{}: {e}", dir.display())))?;
             if v["kind"] == "episode" {
                 episode_returns.push(v["return"].as_f64().unwrap_or(f64::NAN));
+                episode_lengths.push(v["length"].as_u64().unwrap_or(0));
             } else if v["kind"] == "eval" {
                 evals.push(serde_json::from_value(v).map_err(|e| {
                     RlError::config(format!("{}: metrics.jsonl: {e}", dir.display()))
@@ -641,6 +647,8 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
             summary,
             evals,
             episode_returns,
+            episode_lengths,
+            dir,
         });
     }
     Ok(out)

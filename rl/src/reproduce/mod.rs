@@ -17,6 +17,7 @@ pub mod ib_thesis;
 pub mod report;
 pub mod sunrise;
 pub mod table;
+pub mod tedrake;
 pub mod vdpo_dfbt;
 pub mod walkers;
 
@@ -111,6 +112,13 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         summary: "the DFBT-SAC table: A-SAC, BPQL, AD-SAC, D-SAC, DFBT-SAC × walkers × constant Δ 8/32/128, with its datasets and beliefs as cells",
         cells: vdpo_dfbt::dfbt_deterministic_cells,
         table: vdpo_dfbt::dfbt_deterministic_table,
+        takes: &[],
+    },
+    Reproduction {
+        name: "tedrake-return-map",
+        summary: "Tedrake, Zhang & Seung 2004's return-map eigenvalues: tedrake-ac on the compass gait (3° ± 0.5° slopes) from the passive gait, A fitted before and after learning, footsteps before a fall",
+        cells: tedrake::cells,
+        table: tedrake::table,
         takes: &[],
     },
     Reproduction {
