@@ -663,45 +663,64 @@ impl CompassGait {
     }
 }
 
+/// The walker at `state` with its stance foot at `stance_foot` (world), after `heel_strikes`
+/// steps (the legs' colours alternate), over the ground line (point, downhill slope).
+fn draw(
+    params: &CompassGaitParams,
+    state: &GaitState,
+    stance_foot: [f64; 2],
+    heel_strikes: usize,
+    ground: ([f64; 2], f64),
+    seconds_per_step: Option<f64>,
+) -> Figure {
+    let foot = stance_foot;
+    let [hx, hz] = params.hip_from_stance_foot(state);
+    let hip = [foot[0] + hx, foot[1] + hz];
+    let [dx, dz] = params.foot_to_foot(state);
+    let swing_foot = [foot[0] + dx, foot[1] + dz];
+    let leg = |a, b, part| Limb {
+        a,
+        b,
+        radius: 0.015,
+        part,
+    };
+    // which leg is the stance leg alternates: colour by the physical leg
+    let (stance_part, swing_part) = if heel_strikes.is_multiple_of(2) {
+        (Part::Right, Part::Left)
+    } else {
+        (Part::Left, Part::Right)
+    };
+    Figure {
+        limbs: vec![
+            leg(foot, hip, stance_part),
+            leg(hip, swing_foot, swing_part),
+            Limb {
+                a: hip,
+                b: hip,
+                radius: 0.05,
+                part: Part::Trunk,
+            },
+        ],
+        ground_point: ground.0,
+        ground_slope: ground.1,
+        seconds_per_step,
+    }
+}
+
 impl Env for CompassGait {
     fn name(&self) -> &str {
         NAME
     }
     /// The two legs and the hip mass; the slope through the first stance foot.
     fn figure(&self) -> Option<Figure> {
-        let params = &self.cfg.params;
-        let foot = self.stance_foot;
-        let [hx, hz] = params.hip_from_stance_foot(&self.swing.state);
-        let hip = [foot[0] + hx, foot[1] + hz];
-        let [dx, dz] = params.foot_to_foot(&self.swing.state);
-        let swing_foot = [foot[0] + dx, foot[1] + dz];
-        let leg = |a, b, part| Limb {
-            a,
-            b,
-            radius: 0.015,
-            part,
-        };
-        // which leg is the stance leg alternates: colour by the physical leg
-        let (stance_part, swing_part) = if self.heel_strikes.is_multiple_of(2) {
-            (Part::Right, Part::Left)
-        } else {
-            (Part::Left, Part::Right)
-        };
-        Some(Figure {
-            limbs: vec![
-                leg(foot, hip, stance_part),
-                leg(hip, swing_foot, swing_part),
-                Limb {
-                    a: hip,
-                    b: hip,
-                    radius: 0.05,
-                    part: Part::Trunk,
-                },
-            ],
-            ground_point: [0.0, 0.0],
-            ground_slope: self.cfg.slope,
-            seconds_per_step: Some(CONTROL_PERIOD),
-        })
+        Some(draw(
+            &self.cfg.params,
+            &self.swing.state,
+            self.stance_foot,
+            self.heel_strikes,
+            ([0.0, 0.0], self.cfg.slope),
+            Some(CONTROL_PERIOD),
+        ))
     }
     fn observation_space(&self) -> Space {
         Space::unbounded(4)
@@ -844,6 +863,9 @@ pub struct CompassGaitReturnMap {
     cfg: ReturnMapConfig,
     target: [f64; 3],
     state: GaitState,
+    /// Where the stance foot is (world; for the picture only) and the steps taken.
+    stance_foot: [f64; 2],
+    heel_strikes: usize,
     rng: Xoshiro256PlusPlus,
     clock: EpisodeClock,
 }
@@ -872,6 +894,8 @@ impl CompassGaitReturnMap {
         Ok(CompassGaitReturnMap {
             target: section(&state),
             state,
+            stance_foot: [0.0; 2],
+            heel_strikes: 0,
             rng: Xoshiro256PlusPlus::seed_from_u64(0),
             clock: EpisodeClock::new(cfg.max_episode_steps),
             cfg,
@@ -892,6 +916,18 @@ impl Env for CompassGaitReturnMap {
     fn name(&self) -> &str {
         MAP_NAME
     }
+    /// The walker just after each heel strike (one frame per footstep); the ground drawn is
+    /// the nominal slope through the stance foot.
+    fn figure(&self) -> Option<Figure> {
+        Some(draw(
+            &self.cfg.params,
+            &self.state,
+            self.stance_foot,
+            self.heel_strikes,
+            (self.stance_foot, self.cfg.slope),
+            None,
+        ))
+    }
     fn observation_space(&self) -> Space {
         Space::unbounded(3)
     }
@@ -908,6 +944,8 @@ impl Env for CompassGaitReturnMap {
             self.target[2] + self.rng.random_range(-RATE_NOISE..RATE_NOISE),
         ];
         self.state = from_section(&x, self.cfg.slope);
+        self.stance_foot = [0.0; 2];
+        self.heel_strikes = 0;
         self.clock.reset();
         self.observe()
     }
@@ -923,6 +961,9 @@ impl Env for CompassGaitReturnMap {
             };
         let (reward, terminated) = match walking_step(&self.cfg.params, slope, &self.state, u) {
             Ok(step) => {
+                let [dx, dz] = self.cfg.params.foot_to_foot(&step.pre_impact);
+                self.stance_foot = [self.stance_foot[0] + dx, self.stance_foot[1] + dz];
+                self.heel_strikes += 1;
                 self.state = step.post_impact;
                 let error = sub3(&section(&self.state), &self.target);
                 (-error.iter().map(|e| e * e).sum::<f64>(), false)
@@ -944,6 +985,8 @@ impl Env for CompassGaitReturnMap {
     fn set_state(&mut self, state: &[f64]) -> Result<(), EnvError> {
         check_state(MAP_NAME, state, 4)?;
         self.state.copy_from_slice(state);
+        self.stance_foot = [0.0; 2];
+        self.heel_strikes = 0;
         self.clock.reset();
         Ok(())
     }

@@ -198,31 +198,54 @@ fn the_tiles_are_a_partition_of_unity_that_interpolates_linearly() {
     assert!((interp - 0.7).abs() < 1e-12, "{interp}");
 }
 
-fn learned_footsteps(seed: u64, steps: u64) -> f64 {
+/// The return-map cost's return (−Σ‖x̂(n+1) − x̂*‖², −10 for a fall) of `policy` over 100
+/// greedy episodes with seeds 2,000,000 + i.
+fn greedy_return(policy: &mut dyn rl::learner::Policy) -> f64 {
+    let spec = envs::EnvSpec::parse(ENV).unwrap();
+    rl::learner::evaluate(policy, &spec, 100, 2_000_000, rl::learner::Clock::default())
+        .unwrap()
+        .mean
+}
+
+/// (footsteps before a fall, greedy return) after `steps` footsteps of training.
+fn learned(seed: u64, steps: u64) -> (f64, f64) {
     let mut c = RunConfig::preset("tedrake-ac", ENV).unwrap();
     c.set_seed(seed);
     c.set_total_steps(steps);
     c.resolve().unwrap();
     let mut learner = c.build().unwrap();
     learner.run_until(steps, &mut |_, _| Ok(())).unwrap();
-    footsteps_before_a_fall(learner.policy()).unwrap()
+    (
+        footsteps_before_a_fall(learner.policy()).unwrap(),
+        greedy_return(learner.policy()),
+    )
 }
 
 #[test]
 fn learning_keeps_the_walker_up_on_slopes_that_fell_the_passive_one() {
-    // 3° ± 0.5° per footstep: the passive walker falls after about 22 footsteps. The defaults
-    // were swept on seeds 1 and 2; seeds 3–5 are the test's (83, 61, 75 footsteps measured at 20k; unseen seeds 6–10: 82, 73, 88, 79, 82)
+    // 3° ± 0.5° per footstep: the passive walker falls after about 22 footsteps. The preset
+    // was swept on seeds 1 and 2; seeds 3–5 are the test's (83, 61, 75 footsteps measured at
+    // 20k; unseen seeds 6–10: 82, 73, 88, 79, 82)
     let passive = footsteps_before_a_fall(&mut PassiveWalker).unwrap();
+    let passive_return = greedy_return(&mut PassiveWalker);
     assert!(
         passive < 30.0,
         "the passive walker survives {passive} footsteps"
     );
     for seed in [3, 4, 5] {
-        let learned = learned_footsteps(seed, 20_000);
-        eprintln!("seed {seed}: {learned} footsteps before a fall (passive {passive})");
+        let (footsteps, ret) = learned(seed, 20_000);
+        eprintln!(
+            "seed {seed}: {footsteps} footsteps before a fall, return {ret} (passive {passive}, {passive_return})"
+        );
         assert!(
-            learned > 2.0 * passive,
-            "seed {seed}: {learned} footsteps before a fall, the passive walker {passive}"
+            footsteps > 2.0 * passive,
+            "seed {seed}: {footsteps} footsteps before a fall, the passive walker {passive}"
+        );
+        // the cost it descends: most of the passive walker's is its fall (−10); measured −3.7,
+        // −6.5, −3.5 against −10.2
+        assert!(
+            ret > passive_return + 2.5,
+            "seed {seed}: return {ret}, the passive walker {passive_return}"
         );
     }
 }
@@ -295,4 +318,29 @@ fn bad_settings_are_one_line_and_exit_2() {
     ]);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("continuous"), "{stderr}");
+}
+
+#[test]
+fn render_draws_the_return_map_one_frame_per_footstep() {
+    let dir = scratch("tedrake", "render");
+    let out = dir.join("gait.svg");
+    let (code, stdout, stderr) = run_cli(&[
+        "render",
+        "--env",
+        ENV,
+        "--policy",
+        "zero",
+        "--animate",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    // the passive walker on 3° ± 0.5°: it falls (the episode of seed 0 after 30 footsteps)
+    assert!(stdout.contains("(terminated)"), "{stdout}");
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "{}",
+        &svg[..40]
+    );
 }

@@ -137,7 +137,14 @@ pub fn curve_group_svg(group: &CurveGroup) -> Result<String, String> {
             .axis_desc_style(("sans-serif", 16))
             .max_light_lines(0)
             .bold_line_style(BLACK.mix(0.12))
-            .x_label_formatter(&|v| format!("{v:.0}"))
+            // steps and episodes print whole; a return map's deviations need decimals
+            .x_label_formatter(&|v| {
+                if (x1 - x0) >= 10.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                }
+            })
             .y_label_formatter(&|v| {
                 if (y1 - y0) >= 10.0 {
                     format!("{v:.0}")

@@ -96,6 +96,20 @@ pub fn fit_compass_gait(policy: &mut dyn Policy, seed: u64) -> Result<ReturnMapF
     )
 }
 
+/// A slice of the return map through the fixed point: ω_st(n+1) − ω_st* against
+/// ω_st(n) − ω_st* for starts x̂* + (0, d, 0), d ∈ [−0.1, 0.1] (the env's reset range).
+fn omega_slice(policy: &mut dyn Policy, fit: &ReturnMapFit) -> Vec<(f64, f64)> {
+    let mut map = closed_loop(policy);
+    let x_star = &fit.fixed_point;
+    (-10..=10)
+        .filter_map(|k| {
+            let d = 0.01 * f64::from(k);
+            let next = map(&[x_star[0], x_star[1] + d, x_star[2]])?;
+            Some((d, next[1] - x_star[1]))
+        })
+        .collect()
+}
+
 /// Mean footsteps before a fall (or the 100-step limit) of `policy` over the shared noisy
 /// episodes.
 pub fn footsteps_before_a_fall(policy: &mut dyn Policy) -> Result<f64, RlError> {
@@ -172,11 +186,16 @@ fn paper(controller: &str) -> Result<(f64, String, u64), RlError> {
 pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlError> {
     let passive_fit = fit_compass_gait(&mut PassiveWalker, 0)?;
     let passive_survival = footsteps_before_a_fall(&mut PassiveWalker)?;
-    let mut learned = Vec::new();
+    let passive_slice = omega_slice(&mut PassiveWalker, &passive_fit);
+    let (mut learned, mut slices) = (Vec::new(), Vec::new());
     for o in outs {
         let (_, mut agent) = crate::render::load_agent(&o.dir)?;
         let policy = agent.policy();
         let fit = fit_compass_gait(policy, o.seed())?;
+        slices.push(Run {
+            seed: o.seed(),
+            points: omega_slice(policy, &fit),
+        });
         learned.push((o.seed(), fit, footsteps_before_a_fall(policy)?));
     }
     let published = |controller: &str| -> Result<TableCell, RlError> {
@@ -246,6 +265,7 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
             f.fixed_point[2]
         ));
     }
+    notes.push("The gait: `delayrl render --checkpoint OUT/cells/Learned-feedback_s1 --animate --out gait.svg` (one frame per footstep; `--env compass-gait-map:slope_noise_deg=0.5 --policy zero` for the passive walker's fall).".into());
     notes.push(format!(
         "The paper's learned feedback: {} (its text adds that linearising the learned return map suggests a single eigenvalue of 0.5).",
         paper("Learned feedback")?.1
@@ -271,7 +291,28 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
             "footsteps before a fall (3° ± 0.5°)".into(),
         ],
         rows,
-        curves: vec![CurveGroup {
+        curves: vec![
+            CurveGroup {
+            title: "The return map before and after learning: ω_st one footstep later, through the fixed point (the slope at 0 is A's entry; 1 would be no contraction)".into(),
+            x_label: "ω_st(n) − ω_st* (rad/s)".into(),
+            y_label: "ω_st(n+1) − ω_st* (rad/s)".into(),
+            percentiles: false,
+            series: vec![
+                Series {
+                    label: "passive (W = 0)".into(),
+                    runs: vec![Run { seed: 0, points: passive_slice }],
+                },
+                Series {
+                    label: "learned (tedrake-ac)".into(),
+                    runs: slices,
+                },
+                Series {
+                    label: "identity".into(),
+                    runs: vec![Run { seed: 0, points: vec![(-0.1, -0.1), (0.1, 0.1)] }],
+                },
+            ],
+            },
+            CurveGroup {
             title: "tedrake-ac on the compass gait's return map (3° ± 0.5°)".into(),
             x_label: "footsteps".into(),
             y_label: "evaluation return (greedy, 50 episodes)".into(),
@@ -286,7 +327,8 @@ pub fn table(opts: &GridOptions, outs: &[CellOutcome]) -> Result<ReproTable, RlE
                     })
                     .collect(),
             }],
-        }],
+        },
+        ],
         notes,
     })
 }
