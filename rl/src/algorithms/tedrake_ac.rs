@@ -11,7 +11,9 @@
 //! features   x̃ = (x̂ − μ) / s                μ, s: mean and std of the env's reset states
 //!            φ(x̂) = ψ(x̂): multilinear tiles   a grid of k nodes per dimension on x̃ ∈ [−R, R]
 //!                                            (clamped), 2^d active nodes, Σᵢ φᵢ = 1, φᵢ ≥ 0
-//! policy     u(n) = clip( Σᵢ (wᵢ + zᵢ(n)) φᵢ(x̂(n)) ),  z(n) ~ N(0, σ² I), held for the step
+//! policy     u(n) = clip( u₀ + Σᵢ (wᵢ + zᵢ(n)) φᵢ(x̂(n)) ),  z(n) ~ N(0, σ² I), held for the
+//!            step; u₀ the env's nominal action (its no-op: zero torque on the compass gait,
+//!            the nominal foot placement on Morimoto's bipeds), so w = 0 is the passive gait
 //! value      J_v(x̂) = Σᵢ vᵢ ψᵢ(x̂)
 //! cost       g(n) = −r(n)                    (compass-gait-map: ‖x̂(n+1) − x̂*‖², 10 for a fall)
 //! per footstep n, after the step:
@@ -256,11 +258,13 @@ fn sum_active(params: &[f64], active: &[(usize, f64)]) -> f64 {
     active.iter().map(|&(i, phi)| params[i] * phi).sum()
 }
 
-/// The actor u = clip(Σᵢ wᵢ φᵢ(x̂)), one row of `w` per action dimension.
+/// The actor u = clip(u₀ + Σᵢ wᵢ φᵢ(x̂)), one row of `w` per action dimension.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReturnMapPolicy {
     /// W, row-major |A| × |φ| (zero: the passive walker).
     pub w: Vec<f64>,
+    /// u₀, the env's nominal action.
+    pub nominal: Vec<f64>,
     /// φ.
     pub tiles: Tiles,
     /// The action box.
@@ -270,15 +274,16 @@ pub struct ReturnMapPolicy {
 }
 
 impl ReturnMapPolicy {
-    /// u = clip(W φ(x̂)) for the section state `x`.
+    /// u = clip(u₀ + W φ(x̂)) for the section state `x`.
     pub fn action(&self, x: &[f64]) -> Vec<f64> {
         self.action_with(&self.w, &self.tiles.active(x))
     }
-    /// u = clip(W' φ) with other weights W' (W + z in training) at the active features.
+    /// u = clip(u₀ + W' φ) with other weights W' (W + z in training) at the active features.
     fn action_with(&self, w: &[f64], active: &[(usize, f64)]) -> Vec<f64> {
         w.chunks_exact(self.tiles.len())
+            .zip(&self.nominal)
             .zip(self.low.iter().zip(&self.high))
-            .map(|(row, (&lo, &hi))| sum_active(row, active).clamp(lo, hi))
+            .map(|((row, u0), (&lo, &hi))| (u0 + sum_active(row, active)).clamp(lo, hi))
             .collect()
     }
 }
@@ -402,7 +407,12 @@ impl TedrakeAc {
         loop_cfg: TedrakeLoopConfig,
         cfg: TedrakeConfig,
     ) -> Result<Self, RlError> {
-        let (low, high) = match spec.build_env()?.action_space() {
+        let inner = spec.build_env()?;
+        let nominal = match inner.noop_action() {
+            Some(a) => a.to_f64(),
+            None => vec![0.0; inner.action_space().dim()],
+        };
+        let (low, high) = match inner.action_space() {
             Space::Box { low, high } => (low, high),
             Space::Discrete(_) => {
                 return Err(RlError::config(format!(
@@ -431,6 +441,7 @@ impl TedrakeAc {
         };
         let policy = ReturnMapPolicy {
             w: state.w.clone(),
+            nominal,
             tiles,
             low,
             high,
