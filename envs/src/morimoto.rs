@@ -200,6 +200,7 @@ pub fn biped_model(links: Links) -> Model {
         frame_skip: 1,
         integrator: Integrator::Euler,
         gravity: 9.81,
+        gravity_x: 0.0,
         floor: Floor {
             friction: 1.0,
             solref: [0.02, 1.0],
@@ -424,6 +425,11 @@ pub struct MorimotoConfig {
     pub extended_observation: bool,
     /// Time limit in decisions (default 200).
     pub max_episode_steps: Option<usize>,
+    /// Downhill slope θ (rad) towards +x, by tilting gravity in the planar core (0: level).
+    pub slope: f64,
+    /// Adapt ω̂ at every touchdown (§11.3); false keeps ω̂ at its initial π/0.3 rad/s (phase
+    /// resetting at touchdown stays), the paper's "without adaptation" setting.
+    pub adapt: bool,
 }
 
 impl MorimotoConfig {
@@ -433,6 +439,8 @@ impl MorimotoConfig {
             links,
             extended_observation: false,
             max_episode_steps: Some(200),
+            slope: 0.0,
+            adapt: true,
         }
     }
 }
@@ -461,7 +469,13 @@ impl MorimotoBiped {
     /// Builds the biped (`MorimotoThreeLink` or `MorimotoFiveLink`); it must be reset before the
     /// first step.
     pub fn new(cfg: MorimotoConfig) -> Self {
-        let model = biped_model(cfg.links);
+        let mut model = biped_model(cfg.links);
+        if cfg.slope != 0.0 {
+            // a downhill slope: the floor stays z = 0, gravity tilts towards +x
+            let g = model.gravity;
+            model.gravity = g * cfg.slope.cos();
+            model.gravity_x = g * cfg.slope.sin();
+        }
         let inv = model.inverse_weights();
         let legs = match cfg.links {
             Links::Three => [
@@ -667,7 +681,9 @@ impl MorimotoBiped {
     fn touchdown(&mut self) -> Option<Decision> {
         let g = &mut self.gait;
         let step_time = g.time - g.last_touchdown;
-        g.omega = (g.omega + K_OMEGA * (PI / step_time - g.omega)).clamp(OMEGA_MIN, OMEGA_MAX);
+        if self.cfg.adapt {
+            g.omega = (g.omega + K_OMEGA * (PI / step_time - g.omega)).clamp(OMEGA_MIN, OMEGA_MAX);
+        }
         g.last_touchdown = g.time;
         let undecided = !g.decided;
         g.stance = g.stance.other();

@@ -82,6 +82,16 @@ fn biped_options() -> Vec<EnvOption> {
             "observe hip height/rate, pitch/rate and ω̂ too",
         ),
         opt("max_steps", "200", "time limit (decisions)"),
+        opt(
+            "slope_deg",
+            "0",
+            "downhill slope towards +x in degrees, in (-30, 30) (gravity tilted in the planar core)",
+        ),
+        opt(
+            "adapt",
+            "true",
+            "adapt the walking frequency ω̂ at every touchdown; false keeps its initial π/0.3 rad/s",
+        ),
     ]
 }
 
@@ -539,10 +549,19 @@ impl EnvSpec {
                 } else {
                     Links::Five
                 };
+                let slope_deg: f64 = self.get("slope_deg", 0.0)?;
+                if !(slope_deg.abs() < 30.0) {
+                    return Err(config_error(
+                        &self.name,
+                        format!("option slope_deg: {slope_deg} must be in (-30, 30) degrees"),
+                    ));
+                }
                 Box::new(MorimotoBiped::new(MorimotoConfig {
                     links,
                     extended_observation: self.get("extended", false)?,
                     max_episode_steps: limit(200)?,
+                    slope: slope_deg.to_radians(),
+                    adapt: self.get("adapt", true)?,
                 }))
             }
             "ib" => {

@@ -249,3 +249,103 @@ fn rules_determinism_and_state_round_trip() {
         );
     }
 }
+
+/// The slope tilts gravity in the planar core: in free flight (no contact, no damping, RK4)
+/// the tilted potential Σ m (g cos θ z − g sin θ x) plus the kinetic energy is conserved, and
+/// the trunk drifts downhill (+x) at g sin θ; level ground keeps gravity_x exactly 0.
+#[test]
+fn slope_tilts_gravity_and_conserves_energy() {
+    let level = MorimotoBiped::new(MorimotoConfig::new(Links::Three));
+    assert_eq!(level.model().gravity_x, 0.0);
+    assert_eq!(level.model().gravity, 9.81);
+    let theta = 4f64.to_radians();
+    let env = MorimotoBiped::new(MorimotoConfig {
+        slope: theta,
+        ..MorimotoConfig::new(Links::Three)
+    });
+    let mut m = env.model().clone();
+    assert!((m.gravity_x - 9.81 * theta.sin()).abs() < 1e-15);
+    m.integrator = envs::planar::Integrator::Rk4;
+    for d in &mut m.dofs {
+        d.damping = 0.0;
+    }
+    let inv = m.inverse_weights();
+    let mut q = m.qpos0.clone();
+    q[1] = 2.0;
+    q[3] = 0.3;
+    q[4] = -0.2;
+    let mut v = vec![0.0; m.nv()];
+    v[0] = 0.1;
+    v[3] = 1.0;
+    v[4] = -0.5;
+    let (k0, p0) = m.energies(&q, &v);
+    let ctrl = vec![0.0; m.nu()];
+    let mass: f64 = m.bodies.iter().map(|b| b.mass).sum();
+    let momentum = |q: &[f64], v: &[f64]| {
+        // total x momentum from finite differences of the mass-weighted COM position
+        let com_x = |q: &[f64]| {
+            let kin = m.kinematics(q);
+            m.bodies
+                .iter()
+                .zip(&kin.com)
+                .map(|(b, c)| b.mass * c[0])
+                .sum::<f64>()
+        };
+        let h = 1e-7;
+        let qp: Vec<f64> = q.iter().zip(v).map(|(q, v)| q + h * v).collect();
+        let qm: Vec<f64> = q.iter().zip(v).map(|(q, v)| q - h * v).collect();
+        (com_x(&qp) - com_x(&qm)) / (2.0 * h)
+    };
+    let p_start = momentum(&q, &v);
+    let steps = 400;
+    for _ in 0..steps {
+        m.step(&mut q, &mut v, &ctrl, &inv);
+    }
+    let (k1, p1) = m.energies(&q, &v);
+    assert!(
+        ((k1 + p1) - (k0 + p0)).abs() < 1e-6,
+        "energy drifted: {} → {}",
+        k0 + p0,
+        k1 + p1
+    );
+    let t = steps as f64 * m.timestep;
+    let accel = (momentum(&q, &v) - p_start) / (mass * t);
+    assert!(
+        (accel - 9.81 * theta.sin()).abs() < 1e-4,
+        "COM x acceleration {accel}"
+    );
+}
+
+/// `adapt=false` keeps ω̂ at its initial π/0.3 rad/s through touchdowns; with adaptation it
+/// moves; the registry rejects a bad slope in one line naming the option.
+#[test]
+fn fixed_frequency_and_options() {
+    for adapt in [false, true] {
+        let mut env = MorimotoBiped::new(MorimotoConfig {
+            adapt,
+            ..MorimotoConfig::new(Links::Three)
+        });
+        let mut obs = env.reset(Some(3));
+        for _ in 0..8 {
+            let s = env
+                .step(&Action::F32(vec![0.4 - 2.0 * obs[0] - obs[1]]))
+                .unwrap();
+            obs = s.obs;
+            if s.terminated {
+                break;
+            }
+        }
+        let fixed = env.omega() == std::f64::consts::PI / 0.3;
+        assert_eq!(fixed, !adapt, "adapt={adapt}: ω̂ = {}", env.omega());
+    }
+    let spec = envs::EnvSpec::parse("morimoto3:slope_deg=4,adapt=false").unwrap();
+    assert!(spec.build_env().is_ok());
+    for bad in ["morimoto3:slope_deg=45", "morimoto5:adapt=maybe"] {
+        let err = envs::EnvSpec::parse(bad)
+            .and_then(|s| s.build_env().map(|_| ()))
+            .unwrap_err()
+            .to_string();
+        assert!(!err.contains('\n'), "{err}");
+        assert!(err.contains("slope_deg") || err.contains("adapt"), "{err}");
+    }
+}

@@ -265,6 +265,7 @@ fn sled(mu: f64, tilt: f64) -> Model {
         frame_skip: 1,
         integrator: Integrator::Euler,
         gravity: g * tilt.cos(),
+        gravity_x: 0.0,
         floor: Floor {
             friction: mu,
             solref: [0.02, 1.0],

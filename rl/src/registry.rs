@@ -128,6 +128,7 @@ pub static ALGORITHMS: &[&Algorithm] = &[
     &crate::algorithms::ad_ql::AD_QL,
     &crate::algorithms::ad_ql::A_QL,
     &crate::algorithms::ars::ARS,
+    &crate::algorithms::morimoto_mbrl::MORIMOTO_MBRL,
     &crate::algorithms::sunrise_sac::SUNRISE_SAC,
     &crate::algorithms::sunrise_sac::SUNRISE_A_SAC,
     &crate::algorithms::sunrise_sac::SUNRISE_BPQL,

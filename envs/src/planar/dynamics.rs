@@ -163,7 +163,8 @@ impl Model {
         for (b, body) in self.bodies.iter().enumerate() {
             // walk up from c_b: the segment of body k runs from its pivot to the next point
             // down the chain (its child's pivot, or c_b for b itself)
-            let mut acc = [0.0, self.gravity];
+            // gravity as the frame's upward acceleration: −g_world = (−g_x, g_z)
+            let mut acc = [0.0 - self.gravity_x, self.gravity];
             let mut next = kin.com[b];
             for k in self.ancestors(b) {
                 let seg = sub(next, kin.pivot[k]);
@@ -198,7 +199,8 @@ impl Model {
         tau
     }
 
-    /// Kinetic energy ½ vᵀ M v (armature included) and potential Σ m_b g c_b,z + ½ Σ k (q − q_ref)².
+    /// Kinetic energy ½ vᵀ M v (armature included) and potential Σ m_b (g c_b,z − g_x c_b,x) +
+    /// ½ Σ k (q − q_ref)².
     pub fn energies(&self, q: &[f64], v: &[f64]) -> (f64, f64) {
         let nv = self.nv();
         let m = self.mass_matrix(q);
@@ -213,7 +215,7 @@ impl Model {
             .bodies
             .iter()
             .zip(&kin.com)
-            .map(|(b, c)| b.mass * self.gravity * c[1])
+            .map(|(b, c)| b.mass * (self.gravity * c[1] - self.gravity_x * c[0]))
             .sum();
         let springs: f64 = self
             .dofs

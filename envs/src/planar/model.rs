@@ -163,6 +163,10 @@ pub struct Model {
     pub integrator: Integrator,
     /// g in m/s², acting along −z.
     pub gravity: f64,
+    /// The horizontal component of gravity in m/s², acting along +x: 0 for level ground;
+    /// g·sin θ with `gravity` = g·cos θ tilts gravity so the floor is a slope of θ going
+    /// down towards +x (the Morimoto bipeds' `slope_deg`).
+    pub gravity_x: f64,
     /// The floor's contact parameters.
     pub floor: Floor,
     /// Capsules that never touch the floor: drawn, not collided (the simple bipeds' leg

@@ -164,6 +164,7 @@ pub fn hopper() -> Model {
         frame_skip: 4,
         integrator: Integrator::Rk4,
         gravity: 9.81,
+        gravity_x: 0.0,
         floor: Floor {
             friction: 1.0,
             solref: [0.02, 1.0],
@@ -445,6 +446,7 @@ pub fn walker2d() -> Model {
         frame_skip: 4,
         integrator: Integrator::Rk4,
         gravity: 9.81,
+        gravity_x: 0.0,
         floor: Floor {
             friction: 0.7,
             solref: [0.02, 1.0],
@@ -746,6 +748,7 @@ pub fn half_cheetah() -> Model {
         frame_skip: 5,
         integrator: Integrator::Euler,
         gravity: 9.81,
+        gravity_x: 0.0,
         floor: Floor {
             friction: 0.4,
             solref: [0.02, 1.0],

@@ -15,6 +15,7 @@ pub mod dida;
 pub mod dqn;
 pub mod dtcorl;
 pub mod iql;
+pub mod morimoto_mbrl;
 pub mod sac;
 pub mod sunrise_dqn;
 pub mod sunrise_sac;
