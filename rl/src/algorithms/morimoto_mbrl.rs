@@ -11,15 +11,16 @@
 //! model  x_{k+1} = f̂(x_k, u_k), r̂(x_k, u_k), p̂_fall(x_k, u_k)   memory-based LWR (§18 "Model")
 //! value  V(x), a normalised Gaussian RBF network on (d, ḋ)        TD(0) (§18 "Value")
 //! lookahead  Q̂(x, u) = (1 − p̂)(r̂ + γ V(x̂′)) + p̂ · r_fall
-//! policy u_k = argmax_u Q̂(x_k, u) over a grid of the action box, refined by a parabola
-//!        through the best grid point and its neighbours (§18 "Policy"),
-//!        + N(0, σ²) exploration noise in training, clipped to the box
+//! policy u_k = argmax_u [Q̂(x_k, u) − c (u − u_nom)²] over a grid of the action box,
+//!        refined by a parabola through the best grid point and its neighbours (§18
+//!        "Policy"), + N(0, σ²) exploration noise in training, clipped to the box
 //! per trial (episode; `Clock::step` counts trials, as the paper counts them):
 //!   reset the env with the trial's seed
 //!   at every section k: act; observe (r_k, x_{k+1}) or a fall
 //!       store the transition in the model's memory (f̂, r̂ from survived steps; p̂ from all)
 //!       V(x_k) += α [y_k − V(x_k)] φ(x_k),  y_k = r_fall on a fall, r_k + γ V(x_{k+1}) else
-//!   then `value_sweeps` TD(0) sweeps over the whole memory, in storage order
+//!   then `value_sweeps` TD(0) sweeps over the whole memory, in storage order (or, with
+//!   `sweep = "model"`, backups V(x_i) ← max_u Q̂(x_i, u) through the model)
 //! every `eval_every` trials: `eval_episodes` greedy episodes (no noise), and the learned
 //!   closed-loop map x ↦ f̂(x, π(x)): its fixed point and the eigenvalues of its Jacobian
 //! ```
@@ -28,15 +29,21 @@
 //! - The model is Atkeson's memory-based locally weighted regression (a Gaussian kernel over
 //!   (x, u) scaled by `kernel_widths`, a weighted ridge-regularised linear fit at each query),
 //!   not Schaal & Atkeson's incremental RFWR: with a few thousand points it is exact, cheap
-//!   and deterministic. It sits behind the [`MapModel`] trait. A survived step's point joins
-//!   the memory only while fewer than `max_density` kernel-weighted neighbours already cover
-//!   it (a walking gait repeats the same section state; the memory stays small and fast);
-//!   falls always join.
+//!   and deterministic. It sits behind the [`MapModel`] trait. A transition joins the memory
+//!   only while fewer than `max_density` kernel-weighted neighbours already cover it (a
+//!   walking gait repeats the same section state; the memory stays small and fast).
 //! - Besides x̂′ the model predicts the reward and the probability of falling (the paper's
 //!   reward is a fall penalty; the env's is walkers.md §11.5's velocity-and-height reward
-//!   with −1 on a fall), so the lookahead weighs the two outcomes. With no data near a query
-//!   the fits fall back to their priors: x̂′ = x, r̂ = 0, p̂ = `fall_prior` (a pseudo-count
-//!   `prior_weight` in the ridge of the intercept).
+//!   with −1 on a fall), so the lookahead weighs the two outcomes; p̂ is a locally constant
+//!   kernel average of the fall indicators (a linear fit of a 0/1 target extrapolates far
+//!   falls into the walking band). With no data near a query the fits fall back to their
+//!   priors: x̂′ = x, r̂ = 0, p̂ = `fall_prior` (a pseudo-count `prior_weight`).
+//! - The placement cost c (u − u_nom)² (`action_cost`, centred on the nominal 0.3 rad) is
+//!   ours. Without it the argmax jumps between the box's ends wherever the lookahead is
+//!   nearly flat in u (the placement moves ḋ′ by only ~0.1 m/s per rad, less than the
+//!   model's error from the section state's hidden parts: ω̂, the swing leg, the trunk); the
+//!   erratic steps drag ω̂ down and the robot falls after ~15 steps. With c = 50 the eight
+//!   seeds we ran all walked within 23 trials (docs/learning.md).
 //! - The argmax is refined by a parabola through the best grid point and its neighbours:
 //!   this makes the policy continuous in x, so the Jacobian of the closed-loop map exists.
 //! - Before any transition is stored (the first trial's first decision) the policy plays the
@@ -79,6 +86,10 @@ pub struct MorimotoMbrlConfig {
     pub exploration_noise: f64,
     /// The placement played before the model holds any transition (walkers.md §11.4: 0.3).
     pub nominal_action: f64,
+    /// c of the placement cost c (u − nominal)² subtracted from Q̂ in the argmax: where the
+    /// lookahead is nearly indifferent (the model's u-effect is small next to its error) it
+    /// keeps the placements near the nominal instead of jumping between the box's ends.
+    pub action_cost: f64,
     /// LWR kernel widths, one per state component then one for the action (d, ḋ, u).
     pub kernel_widths: Vec<f64>,
     /// Ridge on the local slopes (in kernel-width units).
@@ -87,7 +98,7 @@ pub struct MorimotoMbrlConfig {
     pub prior_weight: f64,
     /// p̂ where the memory has no data.
     pub fall_prior: f64,
-    /// A survived step joins the memory only while the kernel weights of the points already
+    /// A transition joins the memory only while the kernel weights of the points already
     /// there sum to less than this.
     pub max_density: f64,
     /// The memory's capacity (later points are dropped, falls included).
@@ -129,13 +140,14 @@ impl Default for MorimotoMbrlConfig {
             gamma: 0.98,
             fall_reward: -1.0,
             action_grid: 31,
-            exploration_noise: 0.02,
+            exploration_noise: 0.01,
             nominal_action: 0.3,
+            action_cost: 50.0,
             kernel_widths: vec![0.01, 0.03, 0.2],
             ridge: 1e-3,
             prior_weight: 0.3,
             fall_prior: 0.5,
-            max_density: 100.0,
+            max_density: 200.0,
             memory: 5000,
             value_centres: vec![16, 22],
             value_low: vec![-0.1, -0.1],
@@ -169,6 +181,9 @@ impl Validate for MorimotoMbrlConfig {
                 "exploration_noise",
                 format!("{} must be >= 0", self.exploration_noise),
             );
+        }
+        if !(self.action_cost >= 0.0 && self.action_cost.is_finite()) {
+            return bad("action_cost", format!("{} must be >= 0", self.action_cost));
         }
         if !self.nominal_action.is_finite() {
             return bad(
@@ -330,7 +345,7 @@ pub struct Lwr {
     pub prior_weight: f64,
     /// p̂ with no data.
     pub fall_prior: f64,
-    /// Survived points join only while the density at them is below this.
+    /// Points join only while the density at them is below this.
     pub max_density: f64,
     /// Capacity.
     pub capacity: usize,
@@ -411,10 +426,20 @@ impl Lwr {
 
     /// Σ_i w_i at (x, u): how many points already cover the query.
     pub fn density(&self, x: &[f64], u: f64) -> f64 {
+        self.density_of(x, u, false)
+    }
+
+    /// Σ_i w_i at (x, u) over the survived points only.
+    pub fn survived_density(&self, x: &[f64], u: f64) -> f64 {
+        self.density_of(x, u, true)
+    }
+
+    fn density_of(&self, x: &[f64], u: f64, survived_only: bool) -> f64 {
         let hu = self.widths[x.len()];
         self.state_weights(x)
             .iter()
             .zip(&self.points)
+            .filter(|(_, p)| !survived_only || p.outcome.next.is_some())
             .map(|(ws, p)| ws * (-0.5 * ((p.u - u) / hu).powi(2)).exp())
             .sum()
     }
@@ -491,7 +516,9 @@ impl MapModel for Lwr {
         if self.points.len() >= self.capacity {
             return;
         }
-        if outcome.next.is_some() && self.density(x, u) >= self.max_density {
+        // falls are thinned like the survived steps: keeping every fall would inflate p̂
+        // wherever the survived points are thinned
+        if self.density(x, u) >= self.max_density {
             return;
         }
         self.points.push(MemoryPoint {
@@ -611,10 +638,24 @@ pub fn best_action(
     gamma: f64,
     r_fall: f64,
 ) -> (f64, f64) {
+    best_action_with_cost(model, value, x, us, gamma, r_fall, &|_| 0.0)
+}
+
+/// [`best_action`] maximising Q̂(x, u) − cost(u).
+pub fn best_action_with_cost(
+    model: &dyn MapModel,
+    value: &dyn Fn(&[f64]) -> f64,
+    x: &[f64],
+    us: &[f64],
+    gamma: f64,
+    r_fall: f64,
+    cost: &dyn Fn(f64) -> f64,
+) -> (f64, f64) {
     let q: Vec<f64> = model
         .predict_actions(x, us)
         .iter()
-        .map(|p| lookahead_value(p, value, gamma, r_fall))
+        .zip(us)
+        .map(|(p, &u)| lookahead_value(p, value, gamma, r_fall) - cost(u))
         .collect();
     let mut k = 0;
     for (i, &qi) in q.iter().enumerate() {
@@ -647,8 +688,10 @@ pub struct Acting {
     pub gamma: f64,
     /// r_fall.
     pub fall_reward: f64,
-    /// The placement before any data.
+    /// The placement before any data, and the centre of the placement cost.
     pub nominal: f64,
+    /// c of the placement cost c (u − nominal)².
+    pub action_cost: f64,
 }
 
 /// The learned policy: the model, the value and how it acts.
@@ -669,9 +712,18 @@ fn greedy_action(model: &Lwr, value: &RbfValue, acting: &Acting, x: &[f64]) -> f
         return acting.nominal.clamp(acting.low, acting.high);
     }
     let v = |x: &[f64]| value.value(x);
-    best_action(model, &v, x, &acting.grid, acting.gamma, acting.fall_reward)
-        .0
-        .clamp(acting.low, acting.high)
+    let cost = |u: f64| acting.action_cost * (u - acting.nominal).powi(2);
+    best_action_with_cost(
+        model,
+        &v,
+        x,
+        &acting.grid,
+        acting.gamma,
+        acting.fall_reward,
+        &cost,
+    )
+    .0
+    .clamp(acting.low, acting.high)
 }
 
 impl MbrlPolicy {
@@ -752,18 +804,25 @@ pub fn analyse_map(
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max)
     };
+    // plain iteration (converges for a stable map), keeping the point of smallest residual
+    // as Newton's start (an unstable map's iterates run away)
     let mut x = x0.to_vec();
+    let mut best = (residual(&x), x.clone());
     for _ in 0..200 {
         let next = f(&x);
         if next.iter().any(|v| !v.is_finite()) {
             break;
         }
-        let done = residual(&x) < tol;
         x = next;
-        if done {
+        let r = residual(&x);
+        if r < best.0 {
+            best = (r, x.clone());
+        }
+        if r < tol || !r.is_finite() {
             break;
         }
     }
+    let mut x = best.1;
     // Newton on g(x) = F(x) − x: (J − I) δ = −g
     for _ in 0..20 {
         if residual(&x) < tol {
@@ -797,22 +856,24 @@ pub fn analyse_map(
 
 impl MbrlPolicy {
     /// The learned closed-loop map's fixed point and Jacobian eigenvalues, searched from the
-    /// mean of the memory's last 20 survived next states (where the gait has been); None if
-    /// the search finds no fixed point where the memory has data.
+    /// component-wise median of the memory's survived next states (where the gait has been
+    /// most); None if the search finds no fixed point where the memory has survived steps.
     pub fn analyse(&self) -> Option<MapAnalysis> {
-        let recent: Vec<&Vec<f64>> = self
+        let survived: Vec<&Vec<f64>> = self
             .model
             .points
             .iter()
-            .rev()
             .filter_map(|p| p.outcome.next.as_ref())
-            .take(20)
             .collect();
-        if recent.is_empty() || recent[0].len() != 2 {
+        if survived.is_empty() || survived[0].len() != 2 {
             return None;
         }
         let x0: Vec<f64> = (0..2)
-            .map(|j| recent.iter().map(|x| x[j]).sum::<f64>() / recent.len() as f64)
+            .map(|j| {
+                let mut c: Vec<f64> = survived.iter().map(|x| x[j]).collect();
+                c.sort_by(f64::total_cmp);
+                c[c.len() / 2]
+            })
             .collect();
         let map = |x: &[f64]| self.model.predict(x, self.greedy(x)).next;
         // differences of 1e-3 kernel widths: small against the model's curvature, large
@@ -820,9 +881,10 @@ impl MbrlPolicy {
         let h: Vec<f64> = self.model.widths[..2].iter().map(|w| 1e-3 * w).collect();
         let a = analyse_map(&map, &x0, &h, 1e-9)?;
         // far from the data the fits return their prior x̂′ = x, a spurious fixed point with
-        // eigenvalues 1: only a fixed point covered by at least one kernel-weighted point counts
+        // eigenvalues 1: only a fixed point covered by survived steps (kernel weights summing
+        // to at least 1) counts
         let x = &a.fixed_point;
-        (self.model.density(x, self.greedy(x)) >= 1.0).then_some(a)
+        (self.model.survived_density(x, self.greedy(x)) >= 1.0).then_some(a)
     }
 }
 
@@ -908,6 +970,7 @@ impl MorimotoMbrl {
                 gamma: cfg.gamma,
                 fall_reward: cfg.fall_reward,
                 nominal: cfg.nominal_action,
+                action_cost: cfg.action_cost,
             },
         };
         Ok(MorimotoMbrl {
