@@ -414,3 +414,64 @@ fn cli_resume_is_bit_exact_and_bad_input_exits_2() {
         assert!(!out.exists());
     }
 }
+
+/// `reproduce morimoto-biped`: the cells are ordinary `morimoto-mbrl` runs, one per row
+/// (three-link level / 1° / 4° with and without ω̂ adaptation, five-link level) and seed, and
+/// the table has one row per setting and the six columns (the full grid runs in
+/// docs/reproductions.md; `--quick` takes about a minute on 2 cores, so CI checks the shape).
+#[test]
+fn the_reproduction_has_its_rows_columns_and_cells() {
+    use rl::reproduce::GridOptions;
+    let r = rl::reproduce::reproduction("morimoto-biped").unwrap();
+    let quick = GridOptions {
+        quick: true,
+        ..GridOptions::default()
+    };
+    let envs_of = |opts: &GridOptions| -> Vec<(String, u64, u64)> {
+        (r.cells)(opts)
+            .unwrap()
+            .iter()
+            .map(|c| {
+                let c = c.config().unwrap();
+                assert_eq!(c.algo, "morimoto-mbrl");
+                (c.env.clone(), c.seed(), c.total_steps())
+            })
+            .collect()
+    };
+    let q = envs_of(&quick);
+    let rows = [
+        "morimoto3",
+        "morimoto3:slope_deg=1",
+        "morimoto3:slope_deg=4",
+        "morimoto3:adapt=false",
+        "morimoto3:slope_deg=1,adapt=false",
+        "morimoto3:slope_deg=4,adapt=false",
+        "morimoto5",
+    ];
+    assert_eq!(
+        q,
+        rows.iter()
+            .map(|e| (e.to_string(), 1, 15))
+            .collect::<Vec<_>>()
+    );
+    let full = envs_of(&GridOptions::default());
+    assert_eq!(full.len(), 21);
+    assert!(full.iter().all(|c| c.2 == 40 && (1..=3).contains(&c.1)));
+    let two = GridOptions {
+        seeds: Some(2),
+        ..quick.clone()
+    };
+    assert_eq!(envs_of(&two).len(), 14);
+    let t = (r.table)(&quick, &[]).unwrap();
+    assert_eq!(t.rows.len(), 7);
+    assert_eq!(t.columns.len(), 6);
+    assert!(t.protocol[0].starts_with("QUICK"));
+    assert!(t.protocol[1].contains("walkers.md"));
+    for (row, env) in t.rows.iter().zip(rows) {
+        assert!(row.label.contains(env), "{}", row.label);
+        assert_eq!(row.cells.len(), 6);
+        let paper = row.cells[5].note.as_deref().unwrap();
+        assert!(paper.starts_with("paper: "), "{paper}");
+    }
+    assert_eq!(t.curves.len(), 2);
+}

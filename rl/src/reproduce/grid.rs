@@ -210,6 +210,8 @@ pub struct CellOutcome {
     /// Every training episode's return (the env's own rewards), in order (the `episode`
     /// lines of its metrics.jsonl).
     pub episode_returns: Vec<f64>,
+    /// The learner's update metrics reported with each evaluation, parallel to `evals`.
+    pub eval_updates: Vec<BTreeMap<String, f64>>,
 }
 
 impl CellOutcome {
@@ -623,13 +625,21 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
         let summary: Summary = crate::checkpoint::load_json(&dir.join("summary.json"))?;
         let text =
             fs::read_to_string(dir.join("metrics.jsonl")).map_err(|e| RlError::io(&dir, e))?;
-        let (mut evals, mut episode_returns) = (Vec::new(), Vec::new());
+        let (mut evals, mut episode_returns, mut eval_updates) =
+            (Vec::new(), Vec::new(), Vec::new());
         for line in text.lines() {
             let v: serde_json::Value = serde_json::from_str(line)
                 .map_err(|e| RlError::config(format!("{}: {e}", dir.display())))?;
             if v["kind"] == "episode" {
                 episode_returns.push(v["return"].as_f64().unwrap_or(f64::NAN));
             } else if v["kind"] == "eval" {
+                // a NaN metric is written as null
+                let updates = v["updates"].as_object().map(|m| {
+                    m.iter()
+                        .map(|(k, x)| (k.clone(), x.as_f64().unwrap_or(f64::NAN)))
+                        .collect()
+                });
+                eval_updates.push(updates.unwrap_or_default());
                 evals.push(serde_json::from_value(v).map_err(|e| {
                     RlError::config(format!("{}: metrics.jsonl: {e}", dir.display()))
                 })?);
@@ -641,6 +651,7 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
             summary,
             evals,
             episode_returns,
+            eval_updates,
         });
     }
     Ok(out)

@@ -14,6 +14,7 @@ pub mod demo;
 pub mod dtcorl;
 pub mod grid;
 pub mod ib_thesis;
+pub mod morimoto;
 pub mod report;
 pub mod sunrise;
 pub mod table;
@@ -132,6 +133,13 @@ pub static REPRODUCTIONS: &[Reproduction] = &[
         summary: "ARS over 100 seeds (V2-t on the hopper): percentiles of the final evaluation, median curve with percentile bands",
         cells: ars::seeds_cells,
         table: ars::seeds_table,
+        takes: &[],
+    },
+    Reproduction {
+        name: "morimoto-biped",
+        summary: "Morimoto et al. 2004: morimoto-mbrl on the three-link biped (level, 1°, 4°; with and without ω̂ adaptation) and the five-link biped: trials to walk, eigenvalues of the learned map",
+        cells: morimoto::cells,
+        table: morimoto::table,
         takes: &[],
     },
     Reproduction {
