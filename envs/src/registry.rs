@@ -550,7 +550,7 @@ impl EnvSpec {
                     Links::Five
                 };
                 let slope_deg: f64 = self.get("slope_deg", 0.0)?;
-                if !(slope_deg.abs() < 30.0) {
+                if slope_deg.is_nan() || slope_deg.abs() >= 30.0 {
                     return Err(config_error(
                         &self.name,
                         format!("option slope_deg: {slope_deg} must be in (-30, 30) degrees"),

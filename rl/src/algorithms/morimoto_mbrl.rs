@@ -840,7 +840,7 @@ pub fn analyse_map(
         x[1] -= (-c * g[0] + a * g[1]) / det;
     }
     let r = residual(&x);
-    if !(r < tol) {
+    if r.is_nan() || r >= tol {
         return None;
     }
     let jac = jacobian(&x);
