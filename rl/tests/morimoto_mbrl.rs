@@ -353,7 +353,7 @@ fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
 }
 
 #[test]
-fn cli_resume_is_bit_exact_and_bad_input_exits_2() {
+fn cli_resume_and_thread_count_are_bit_exact_and_bad_input_exits_2() {
     let dir = scratch("resume");
     let cfg = dir.join("run.toml");
     fs::write(
@@ -386,6 +386,27 @@ fn cli_resume_is_bit_exact_and_bad_input_exits_2() {
             assert!(a == b, "resumed run differs in {name}");
         }
     }
+    // the same bits with one rayon thread (the evaluation episodes run in parallel)
+    let one = dir.join("one-thread");
+    let o = common::grid::delayrl_env(
+        &[
+            "train",
+            "--out",
+            s(&one),
+            "--steps",
+            "8",
+            "--quiet",
+            "--config",
+            s(&cfg),
+        ],
+        &[("RAYON_NUM_THREADS", "1")],
+    );
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(
+        fs::read(one.join("metrics.jsonl")).unwrap()
+            == fs::read(whole.join("metrics.jsonl")).unwrap(),
+        "one thread differs"
+    );
     // bad input: one line naming the value, exit 2, nothing written
     let bad_cfg = dir.join("bad.toml");
     fs::write(
