@@ -8,8 +8,9 @@
 //! by least squares to one-step transitions from many perturbed initial conditions, and read
 //! the convergence to the limit cycle off A's eigenvalues (the largest modulus governs it;
 //! below 1 is stable). [`fixed_point`] finds x̂* of a closed-loop map; [`analyse`] does all of
-//! it for any map given as a function, so every walker (the compass gait, Morimoto's learned
-//! model) is analysed the same way.
+//! it for any map given as a function, and [`linearise`] reads the eigenvalues off the map's
+//! Jacobian at x̂* instead (Morimoto et al.'s analysis of their learned model), so every walker
+//! (the compass gait, Morimoto's learned model) is analysed the same way.
 
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -94,34 +95,48 @@ pub fn eigenvalues(a: &[f64], n: usize) -> Result<Vec<(f64, f64)>, RlError> {
     Ok(ev)
 }
 
-/// The fixed point of `map` near `guess`: `settle` iterations of the map (a stable gait
-/// attracts), then Newton's method with a central-difference Jacobian, keeping the best point;
-/// `None` if the walker falls or no point has max |map(x) − x| < `tolerance` (a policy acting
-/// on f32 observations makes the map piecewise constant at ~1e-7, so Newton stalls there).
+/// The fixed point of `map` near `guess`: up to `settle` iterations of the map (a stable
+/// gait attracts; the iterate of smallest residual is kept, as an unstable map's run away),
+/// then Newton's method with the central-difference [`jacobian`] (steps `h`); `None` if no
+/// point has max |map(x) − x| < `tolerance` (a policy acting on f32 observations makes the
+/// map piecewise constant at ~1e-7, so Newton stalls there).
 pub fn fixed_point(
     map: &ReturnMap,
     guess: &[f64],
     settle: usize,
     tolerance: f64,
+    h: &[f64],
 ) -> Option<Vec<f64>> {
     let n = guess.len();
-    let mut x = guess.to_vec();
-    for _ in 0..settle {
-        x = map(&x)?;
-    }
     let residual_of = |x: &[f64]| -> Option<(Vec<f64>, f64)> {
         let r: Vec<f64> = map(x)?.iter().zip(x).map(|(f, x)| f - x).collect();
         let norm = r.iter().fold(0.0f64, |m, r| m.max(r.abs()));
-        Some((r, norm))
+        norm.is_finite().then_some((r, norm))
     };
-    let (mut residual, mut norm) = residual_of(&x)?;
-    let mut best = (x.clone(), norm);
+    let mut norm = residual_of(guess)?.1;
+    let mut best = (guess.to_vec(), norm);
+    let mut x = guess.to_vec();
+    for _ in 0..settle {
+        if norm < tolerance {
+            break;
+        }
+        let Some(next) = map(&x) else { break };
+        let Some((_, m)) = residual_of(&next) else {
+            break;
+        };
+        (x, norm) = (next, m);
+        if norm < best.1 {
+            best = (x.clone(), norm);
+        }
+    }
+    (x, norm) = best.clone();
+    let mut residual = residual_of(&x)?.0;
     for _ in 0..30 {
         if norm < 1e-13 {
             break;
         }
         // (J − I) Δ = −r
-        let Some(mut jac) = jacobian(map, &x) else {
+        let Some(mut jac) = jacobian(map, &x, h) else {
             break;
         };
         for i in 0..n {
@@ -147,21 +162,60 @@ pub fn fixed_point(
     (best.1 < tolerance).then_some(best.0)
 }
 
-/// The Jacobian of `map` at `x` by central differences (row-major), `None` if a probe falls.
-pub fn jacobian(map: &ReturnMap, x: &[f64]) -> Option<Vec<f64>> {
+/// The Jacobian of `map` at `x` by central differences with step `h[j]` along component j
+/// (row-major), `None` if a probe falls.
+pub fn jacobian(map: &ReturnMap, x: &[f64], h: &[f64]) -> Option<Vec<f64>> {
     let n = x.len();
-    let eps = 1e-6;
     let mut jac = vec![0.0; n * n];
     for j in 0..n {
         let (mut plus, mut minus) = (x.to_vec(), x.to_vec());
-        plus[j] += eps;
-        minus[j] -= eps;
+        plus[j] += h[j];
+        minus[j] -= h[j];
         let (fp, fm) = (map(&plus)?, map(&minus)?);
         for i in 0..n {
-            jac[i * n + j] = (fp[i] - fm[i]) / (2.0 * eps);
+            jac[i * n + j] = (fp[i] - fm[i]) / (2.0 * h[j]);
         }
     }
     Some(jac)
+}
+
+/// A map linearised at its fixed point (what Morimoto et al. report of their learned map).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Linearisation {
+    /// x*.
+    pub fixed_point: Vec<f64>,
+    /// max |map(x*) − x*|.
+    pub residual: f64,
+    /// ∂map/∂x at x*, row-major (central differences).
+    pub jacobian: Vec<f64>,
+    /// Its eigenvalues (re, im), largest modulus first.
+    pub eigenvalues: Vec<(f64, f64)>,
+    /// The largest modulus: below 1, the cycle is locally stable.
+    pub largest_modulus: f64,
+}
+
+/// [`fixed_point`], then the [`jacobian`] there and its [`eigenvalues`].
+pub fn linearise(
+    map: &ReturnMap,
+    guess: &[f64],
+    settle: usize,
+    tolerance: f64,
+    h: &[f64],
+) -> Option<Linearisation> {
+    let x = fixed_point(map, guess, settle, tolerance, h)?;
+    let residual = map(&x)?
+        .iter()
+        .zip(&x)
+        .fold(0.0f64, |m, (f, x)| m.max((f - x).abs()));
+    let jacobian = jacobian(map, &x, h)?;
+    let eigenvalues = eigenvalues(&jacobian, x.len()).ok()?;
+    Some(Linearisation {
+        largest_modulus: eigenvalues[0].0.hypot(eigenvalues[0].1),
+        fixed_point: x,
+        residual,
+        jacobian,
+        eigenvalues,
+    })
 }
 
 /// What [`analyse`] reports.
@@ -190,7 +244,7 @@ pub fn analyse(
     seed: u64,
     tolerance: f64,
 ) -> Result<ReturnMapFit, RlError> {
-    let x_star = fixed_point(map, guess, 50, tolerance)
+    let x_star = fixed_point(map, guess, 50, tolerance, &vec![1e-6; guess.len()])
         .ok_or_else(|| RlError::config("return map: no fixed point near the guess (the closed loop falls or does not converge)"))?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut samples = Vec::with_capacity(trials);
