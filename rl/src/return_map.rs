@@ -51,8 +51,10 @@ pub fn fit_linear_map(
     Ok((0..n * n).map(|k| a_t[(k % n) * n + k / n]).collect())
 }
 
-/// Solves G X = B for X (n × n, row-major) by Gaussian elimination with partial pivoting.
+/// Solves G X = B for X (G n × n, B and X n × m, row-major, m = |B|/n) by Gauss–Jordan
+/// elimination with partial pivoting.
 fn solve(mut g: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    let m = b.len() / n;
     let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for col in 0..n {
         let pivot =
@@ -62,7 +64,9 @@ fn solve(mut g: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
         }
         for k in 0..n {
             g.swap(col * n + k, pivot * n + k);
-            b.swap(col * n + k, pivot * n + k);
+        }
+        for k in 0..m {
+            b.swap(col * m + k, pivot * m + k);
         }
         for row in 0..n {
             if row == col {
@@ -71,11 +75,13 @@ fn solve(mut g: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
             let f = g[row * n + col] / g[col * n + col];
             for k in 0..n {
                 g[row * n + k] -= f * g[col * n + k];
-                b[row * n + k] -= f * b[col * n + k];
+            }
+            for k in 0..m {
+                b[row * m + k] -= f * b[col * m + k];
             }
         }
     }
-    Some((0..n * n).map(|k| b[k] / g[(k / n) * n + k / n]).collect())
+    Some((0..n * m).map(|k| b[k] / g[(k / m) * n + k / m]).collect())
 }
 
 /// The eigenvalues (re, im) of the row-major n × n matrix `a`, largest modulus first.
@@ -142,14 +148,12 @@ pub fn fixed_point(
         for i in 0..n {
             jac[i * n + i] -= 1.0;
         }
-        let rhs: Vec<f64> = (0..n * n)
-            .map(|k| if k % n == 0 { -residual[k / n] } else { 0.0 })
-            .collect();
+        let rhs: Vec<f64> = residual.iter().map(|r| -r).collect();
         let Some(delta) = solve(jac, rhs, n) else {
             break;
         };
-        for i in 0..n {
-            x[i] += delta[i * n];
+        for (x, d) in x.iter_mut().zip(&delta) {
+            *x += d;
         }
         let Some((r, m)) = residual_of(&x) else {
             break;

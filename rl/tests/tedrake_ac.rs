@@ -181,7 +181,7 @@ fn the_tiles_are_a_partition_of_unity_that_interpolates_linearly() {
         nodes: 3,
         range: 2.0,
     };
-    assert_eq!(tiles.len(), 9);
+    assert_eq!(tiles.features(), 9);
     for x in [[0.3, 1.2], [-5.0, 9.0], [1.999, -2.5], [0.0, 1.0]] {
         let active = tiles.active(&x);
         assert_eq!(active.len(), 4);

@@ -220,12 +220,8 @@ pub struct Tiles {
 
 impl Tiles {
     /// k^d, the number of features.
-    pub fn len(&self) -> usize {
+    pub fn features(&self) -> usize {
         self.nodes.pow(self.normaliser.mean.len() as u32)
-    }
-    /// Never: a section state has at least one component.
-    pub fn is_empty(&self) -> bool {
-        false
     }
     /// The 2^d nonzero features at `x` as (index, φᵢ); the weights are ≥ 0 and sum to 1.
     pub fn active(&self, x: &[f64]) -> Vec<(usize, f64)> {
@@ -280,7 +276,7 @@ impl ReturnMapPolicy {
     }
     /// u = clip(u₀ + W' φ) with other weights W' (W + z in training) at the active features.
     fn action_with(&self, w: &[f64], active: &[(usize, f64)]) -> Vec<f64> {
-        w.chunks_exact(self.tiles.len())
+        w.chunks_exact(self.tiles.features())
             .zip(&self.nominal)
             .zip(self.low.iter().zip(&self.high))
             .map(|((row, u0), (&lo, &hi))| (u0 + sum_active(row, active)).clamp(lo, hi))
@@ -397,6 +393,9 @@ pub struct TedrakeAc {
     state: TedrakeState,
     /// The greedy actor with the current W.
     policy: ReturnMapPolicy,
+    /// The training env, built once (building the compass gait's finds its passive gait);
+    /// every episode resets it with its own seed, which sets all of its state.
+    env: envs::registry::AgentEnv,
 }
 
 impl TedrakeAc {
@@ -434,8 +433,8 @@ impl TedrakeAc {
             clock: Clock::default(),
             evals: Vec::new(),
             rng: Xoshiro256PlusPlus::seed_from_u64(loop_cfg.seed ^ 0x7ED2_AC00),
-            w: vec![0.0; low.len() * tiles.len()],
-            v: vec![0.0; tiles.len()],
+            w: vec![0.0; low.len() * tiles.features()],
+            v: vec![0.0; tiles.features()],
             next_eval: loop_cfg.eval_every,
             metrics: MetricSums::default(),
         };
@@ -452,17 +451,8 @@ impl TedrakeAc {
             loop_cfg,
             state,
             policy,
+            env,
         })
-    }
-
-    /// The greedy actor now (for the return-map analysis).
-    pub fn actor(&self) -> &ReturnMapPolicy {
-        &self.policy
-    }
-
-    /// The critic's weights v.
-    pub fn critic(&self) -> &[f64] {
-        &self.state.v
     }
 
     /// One training episode, one update per footstep (the module docs' loop); returns its
@@ -470,7 +460,7 @@ impl TedrakeAc {
     fn episode(&mut self) -> Result<(f64, u64), RlError> {
         let cfg = &self.cfg;
         let st = &mut self.state;
-        let mut env = self.spec.build_agent_env()?;
+        let env = &mut self.env;
         let x = view_state(&env.reset(Some(episode_seed(self.loop_cfg.seed, st.clock.episode))));
         let tiles = &self.policy.tiles;
         let mut traces = Traces::new(st.w.len(), st.v.len());

@@ -210,8 +210,6 @@ pub struct CellOutcome {
     /// Every training episode's return (the env's own rewards), in order (the `episode`
     /// lines of its metrics.jsonl).
     pub episode_returns: Vec<f64>,
-    /// Every training episode's length in steps, in the same order.
-    pub episode_lengths: Vec<u64>,
     /// The learner's update metrics reported with each evaluation, parallel to `evals`.
     pub eval_updates: Vec<BTreeMap<String, f64>>,
     /// The cell's run folder (for tables that read its checkpoint).
@@ -629,14 +627,13 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
         let summary: Summary = crate::checkpoint::load_json(&dir.join("summary.json"))?;
         let text =
             fs::read_to_string(dir.join("metrics.jsonl")).map_err(|e| RlError::io(&dir, e))?;
-        let (mut evals, mut episode_returns, mut episode_lengths, mut eval_updates) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut evals, mut episode_returns, mut eval_updates) =
+            (Vec::new(), Vec::new(), Vec::new());
         for line in text.lines() {
             let v: serde_json::Value = serde_json::from_str(line)
                 .map_err(|e| RlError::config(format!("{}: {e}", dir.display())))?;
             if v["kind"] == "episode" {
                 episode_returns.push(v["return"].as_f64().unwrap_or(f64::NAN));
-                episode_lengths.push(v["length"].as_u64().unwrap_or(0));
             } else if v["kind"] == "eval" {
                 // a NaN metric is written as null
                 let updates = v["updates"].as_object().map(|m| {
@@ -656,7 +653,6 @@ pub fn collect(cells: &[Cell], dirs: &[PathBuf]) -> Result<Vec<CellOutcome>, RlE
             summary,
             evals,
             episode_returns,
-            episode_lengths,
             eval_updates,
             dir,
         });
