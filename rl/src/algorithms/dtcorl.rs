@@ -249,6 +249,9 @@ pub struct DtCorl {
     delay: usize,
     gamma: f32,
     belief_mse: Option<f64>,
+    /// The pretrained belief's error on the same held-out windows, before any training here:
+    /// where `belief_mse` starts from.
+    belief_mse_pretrained: f64,
     /// v2: starts k whose window k..k+Δ (Δ + 1 transitions) lies in one training episode.
     v2_starts: Vec<usize>,
     /// v2: belief-normalised z → the networks' input x = z·scale + shift.
@@ -356,6 +359,7 @@ impl DtCorl {
             .map(|_| held[rng.random_range(0..held.len())])
             .collect();
         let heldout = belief::windows(d, &belief.norm, &picks, belief.cfg.delay);
+        let belief_mse_pretrained = belief::forecast_error(&belief, &heldout, 0).model;
         let core = CqlCore::new(dims.state_dim, &low, &high, cfg.cql.clone(), &mut rng);
         let held_set: std::collections::HashSet<usize> = held.iter().copied().collect();
         let v2_starts: Vec<usize> = d
@@ -396,6 +400,7 @@ impl DtCorl {
             heldout,
             delay,
             belief_mse: None,
+            belief_mse_pretrained,
             v2_starts,
             to_input,
             v2_losses: None,
@@ -696,6 +701,7 @@ impl OffPolicyLearner for DtCorl {
         if let Some(e) = self.belief_mse {
             m.push(("belief_mse", e));
         }
+        m.push(("belief_mse_pretrained", self.belief_mse_pretrained));
         m
     }
     fn save(&self, dir: &Path) -> Result<(), RlError> {

@@ -369,60 +369,53 @@ fn train_logged(
     (l.evaluations().last().unwrap().mean, logs)
 }
 
+/// The evaluations' values of `metric` (DT-CORL's `belief_mse`, `belief_mse_pretrained`).
+fn series(logs: &[Vec<(String, f64)>], metric: &str) -> Vec<f64> {
+    logs.iter()
+        .filter_map(|l| l.iter().find(|(k, _)| k == metric).map(|(_, v)| *v))
+        .collect()
+}
+
 /// DT-CORL at Δ = 8 against its two baselines on the same medium-replay-style data and
-/// budget (3k gradient steps, CQL's Pendulum core, 5 samples of each kind per state): a
-/// transformer belief pretrained 1.5k steps (held-out MSE ~0.002 in normalised units against
-/// zero-order hold's 0.5) serves DT-CORL and Belief-CQL. Thresholds: DT-CORL ≥ Aug-CQL + 500
-/// (Aug-CQL cannot learn Pendulum from 8-step-old states here); DT-CORL ≥ Belief-CQL − 50
-/// (with a belief this good the two are close: DT-CORL was ahead by 5–210 on the seeds of
-/// docs/learning.md; the paper's margin is not reproduced on Pendulum); DT-CORL's belief error
-/// falls as it keeps training (last evaluation below the first).
+/// budget (3k gradient steps; CQL's Pendulum networks, 5 samples of each kind per state): a
+/// transformer belief pretrained 700 steps (held-out MSE ~0.003 in normalised units against
+/// zero-order hold's ~0.45) serves DT-CORL, which keeps training it, and Belief-CQL, which
+/// keeps it frozen. Thresholds (calibrated on other data and learner seeds, docs/learning.md:
+/// DT-CORL led Belief-CQL by 181–854 on all 17 pairs, Aug-CQL by 649–1,135 and v2 led
+/// Aug-CQL by 592–997 on the 7 where Aug-CQL ran):
+/// - DT-CORL v1 ≥ Belief-CQL + 100 and ≥ Aug-CQL + 500 (Aug-CQL cannot learn Pendulum from
+///   8-step-old states here);
+/// - its belief's held-out error falls as it trains: the last evaluation's below 0.8 × the
+///   pretrained belief's on the same windows (0.24–0.66 × on the calibration pairs);
+/// - v2 (belief, critic and constrained actor on the belief's forecasts of dataset windows)
+///   ≥ Aug-CQL + 500, its belief's error falling too.
 #[test]
-fn dtcorl_against_belief_cql_and_aug_cql_at_delay_8() {
+fn dtcorl_beats_belief_cql_and_aug_cql_at_delay_8() {
     let dir = scratch("offline_dtcorl");
     let (_, mixed) = datasets(&dir, 1);
-    let (belief, _, _) = pretrain_belief(&dir, &mixed, 8, 1_500);
+    let (belief, _, _) = pretrain_belief(&dir, &mixed, 8, 700);
     let masked = "pendulum:delay=8,start=masked";
-    let (dt, logs) = train_logged(
-        "dtcorl",
-        masked,
-        &mixed,
-        Some(&belief),
-        3_000,
-        1_000,
-        1,
-        &[],
-    );
-    let (bcql, _) = train_logged(
-        "belief-cql",
-        masked,
-        &mixed,
-        Some(&belief),
-        3_000,
-        3_000,
-        1,
-        &[],
-    );
-    let (aug, _) = train_logged(
-        "aug-cql",
-        "pendulum:delay=8",
-        &mixed,
-        None,
-        3_000,
-        3_000,
-        1,
-        &[],
-    );
+    let run = |algo: &str, env: &str, b: Option<&Path>, every: u64, extra| {
+        train_logged(algo, env, &mixed, b, 3_000, every, 1, extra)
+    };
+    let (dt, logs) = run("dtcorl", masked, Some(&belief), 1_000, &[]);
+    let (bcql, _) = run("belief-cql", masked, Some(&belief), 3_000, &[]);
+    let (aug, _) = run("aug-cql", "pendulum:delay=8", None, 3_000, &[]);
+    let v2 = [("variant", toml::Value::from("v2"))];
+    let (dt2, logs2) = run("dtcorl", masked, Some(&belief), 1_000, &v2);
+    assert!(dt >= bcql + 100.0, "DT-CORL {dt:.1}, Belief-CQL {bcql:.1}");
     assert!(dt >= aug + 500.0, "DT-CORL {dt:.1}, Aug-CQL {aug:.1}");
-    assert!(dt >= bcql - 50.0, "DT-CORL {dt:.1}, Belief-CQL {bcql:.1}");
-    let mse: Vec<f64> = logs
-        .iter()
-        .filter_map(|l| l.iter().find(|(k, _)| k == "belief_mse").map(|(_, v)| *v))
-        .collect();
-    assert!(
-        mse.len() >= 2 && mse.last() < mse.first(),
-        "belief MSE {mse:?}"
-    );
+    assert!(dt2 >= aug + 500.0, "DT-CORL v2 {dt2:.1}, Aug-CQL {aug:.1}");
+    for (name, logs) in [("v1", &logs), ("v2", &logs2)] {
+        let (mse, pre) = (
+            series(logs, "belief_mse"),
+            series(logs, "belief_mse_pretrained"),
+        );
+        assert!(
+            mse.len() == 3 && mse[2] < 0.8 * pre[0],
+            "{name}: belief MSE {mse:?}, pretrained {pre:?}"
+        );
+    }
 }
 
 #[test]
@@ -443,7 +436,7 @@ fn calibrate_dtcorl() {
         t.elapsed()
     );
     for algo in which.split(',') {
-        let t = std::time::Instant::now();
+        let (name, t) = (algo, std::time::Instant::now());
         let (env, b) = match algo {
             "aug-cql" => ("pendulum:delay=8", None),
             "cql" => ("pendulum:delay=8", None),
@@ -457,19 +450,29 @@ fn calibrate_dtcorl() {
                 }
                 ("dtcorl", e)
             }
+            // Belief-CQL on DT-CORL's CQL core (α_cql 1, α fixed at 0.2), at its batch of
+            // 256 or at DT-CORL's 256 + 256: is DT-CORL's lead its method or its settings?
+            core @ ("belief-cql-core" | "belief-cql-core512") => {
+                let mut e: Vec<(&str, toml::Value)> = vec![
+                    ("cql_alpha", toml::Value::Float(1.0)),
+                    ("autotune", false.into()),
+                    ("initial_alpha", toml::Value::Float(0.2)),
+                ];
+                if core.ends_with("512") {
+                    e.push(("batch_size", 512.into()));
+                }
+                ("belief-cql", e)
+            }
             a => (a, vec![]),
         };
         let (ret, logs) = train_logged(algo, env, &mixed, b, steps, 1000, seed, &extra);
-        let mse: Vec<String> = logs
-            .iter()
-            .filter_map(|l| {
-                l.iter()
-                    .find(|(k, _)| k == "belief_mse")
-                    .map(|(_, v)| format!("{v:.4}"))
-            })
-            .collect();
+        let fmt = |m: &str| -> Vec<String> {
+            series(&logs, m).iter().map(|v| format!("{v:.4}")).collect()
+        };
         eprintln!(
-            "RESULT {algo} data {data_seed} seed {seed}: {ret:.1} belief_mse {mse:?} ({:?})",
+            "RESULT {name} data {data_seed} seed {seed}: {ret:.1} belief_mse {:?} pretrained {:?} ({:?})",
+            fmt("belief_mse"),
+            fmt("belief_mse_pretrained").first(),
             t.elapsed()
         );
     }
