@@ -378,6 +378,11 @@ fn bad_input_is_one_clear_line_exit_2_and_nothing_written() {
         ),
         (
             vec![],
+            "agent.entropy_scale: must be a finite number >= 0",
+            Some("algo = \"dcac\"\nenv = \"pendulum:delay=2\"\n[agent]\nentropy_scale = inf\n"),
+        ),
+        (
+            vec![],
             "invalid type",
             Some("algo = \"dqn\"\nenv = \"cartpole\"\n[trainer]\nseed = \"one\"\n"),
         ),

@@ -92,7 +92,9 @@ pub struct ArsConfig {
     pub noise: f64,
     /// N.
     pub directions: usize,
-    /// b ≤ N, used by the "-t" variants (the others keep all N); unset: ⌈N/2⌉.
+    /// b ≤ N, used by the "-t" variants (the others keep all N). 8 by default (the README's
+    /// N = b = 8), so a config that lowers `directions` below 8 sets it too; `None` (only from
+    /// code: TOML has no null) keeps ⌈N/2⌉.
     pub top_directions: Option<usize>,
     /// Subtracted from every training reward (1 for hopper and walker2d in the reference).
     pub shift: f64,

@@ -107,11 +107,11 @@ impl Validate for DcacConfig {
         if self.batch_size == 0 {
             return bad("batch_size", "must be >= 1");
         }
-        if !(self.reward_scale.is_finite() && self.entropy_scale >= 0.0) {
-            return bad(
-                "reward_scale",
-                "reward and entropy scales must be finite, entropy >= 0",
-            );
+        if !self.reward_scale.is_finite() {
+            return bad("reward_scale", "must be a finite number");
+        }
+        if !(self.entropy_scale >= 0.0 && self.entropy_scale.is_finite()) {
+            return bad("entropy_scale", "must be a finite number >= 0");
         }
         if !(0.0..=1.0).contains(&self.loss_mix) {
             return bad("loss_mix", "must be in [0, 1]");
