@@ -232,7 +232,15 @@ pub struct Evaluation {
 
 impl Evaluation {
     /// Mean, median, (population) standard deviation, min and max of `returns`.
+    ///
+    /// # Panics
+    /// On an empty `returns`: its callers evaluate at least one episode (`eval_episodes >= 1`
+    /// is checked with the config), and an empty list has no statistics to report.
     pub fn of(step: u64, returns: Vec<f64>) -> Self {
+        assert!(
+            !returns.is_empty(),
+            "Evaluation::of at step {step}: no returns"
+        );
         let n = returns.len() as f64;
         let mean = returns.iter().sum::<f64>() / n;
         let mut sorted = returns.clone();
