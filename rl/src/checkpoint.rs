@@ -319,6 +319,21 @@ pub fn save_json<S: Serialize>(value: &S, path: &Path) -> Result<(), RlError> {
 pub fn load_json<D: for<'de> Deserialize<'de>>(path: &Path) -> Result<D, RlError> {
     nn::serialize::load_json(path).map_err(RlError::from)
 }
+/// Reads a learner's JSON state from `path` and refuses it, naming the file, when `mismatch`
+/// says why it does not fit this run (other table sizes, other settings).
+pub fn load_json_checked<D: for<'de> Deserialize<'de>>(
+    path: &Path,
+    mismatch: impl FnOnce(&D) -> Option<String>,
+) -> Result<D, RlError> {
+    let state = load_json(path)?;
+    match mismatch(&state) {
+        None => Ok(state),
+        Some(message) => Err(RlError::Checkpoint {
+            path: path.display().to_string(),
+            message,
+        }),
+    }
+}
 
 /// Writes a checkpoint folder atomically: `write` fills a fresh temporary folder next to
 /// `dir`, which then replaces `dir` (the previous checkpoint is kept as `<dir>.old` until

@@ -344,3 +344,23 @@ fn render_draws_the_return_map_one_frame_per_footstep() {
         &svg[..40]
     );
 }
+
+/// A checkpoint whose actor does not fit this run (another tile count) is refused with the
+/// file named and both sizes, not loaded into the wrong shape.
+#[test]
+fn a_checkpoint_of_another_shape_is_refused() {
+    let dir = scratch("tedrake_ac", "shape");
+    let build = |tiles: i64| {
+        let mut c = RunConfig::preset("tedrake-ac", ENV).unwrap();
+        c.set_agent("tiles", toml::Value::Integer(tiles));
+        c.resolve().unwrap();
+        c.build().unwrap()
+    };
+    build(3).save_checkpoint(&dir).unwrap();
+    build(3).restore(&dir).unwrap();
+    let e = build(4).restore(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("tedrake_ac.json") && e.contains("this run needs"),
+        "{e}"
+    );
+}

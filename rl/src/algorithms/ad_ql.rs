@@ -30,7 +30,7 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::checkpoint::{load_json, save_json};
+use crate::checkpoint::{load_json_checked, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, evaluate,
     report_evaluation,
@@ -451,13 +451,11 @@ impl Learner for TabularRun {
         save_json(&self.state, &dir.join("tabular.json"))
     }
     fn restore(&mut self, dir: &Path) -> Result<(), RlError> {
-        let state: LoopState = load_json(&dir.join("tabular.json"))?;
-        if state.learner.cfg != self.state.learner.cfg {
-            return Err(RlError::Checkpoint {
-                path: dir.display().to_string(),
-                message: "the checkpoint's tables were learned with other settings".into(),
-            });
-        }
+        let cfg = &self.state.learner.cfg;
+        let state = load_json_checked(&dir.join("tabular.json"), |s: &LoopState| {
+            (&s.learner.cfg != cfg)
+                .then(|| "the checkpoint's tables were learned with other settings".into())
+        })?;
         self.state = state;
         Ok(())
     }

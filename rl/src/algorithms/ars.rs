@@ -45,7 +45,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::checkpoint::{load_json, save_json};
+use crate::checkpoint::{load_json_checked, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, evaluate_parallel,
     report_evaluation,
@@ -606,23 +606,16 @@ impl Learner for Ars {
         save_json(&self.state, &dir.join("ars.json"))
     }
     fn restore(&mut self, dir: &Path) -> Result<(), RlError> {
-        let path = dir.join("ars.json");
-        let state: ArsState = load_json(&path)?;
-        if state.m.len() != self.state.m.len()
-            || state.stats.mean.len() != self.state.stats.mean.len()
-        {
-            return Err(RlError::Checkpoint {
-                path: path.display().to_string(),
-                message: format!(
-                    "M has {} entries and the statistics {}; this run needs {} and {}",
-                    state.m.len(),
-                    state.stats.mean.len(),
-                    self.state.m.len(),
-                    self.state.stats.mean.len()
-                ),
-            });
-        }
-        self.state = state;
+        let (m, stats) = (self.state.m.len(), self.state.stats.mean.len());
+        self.state = load_json_checked(&dir.join("ars.json"), |s: &ArsState| {
+            (s.m.len() != m || s.stats.mean.len() != stats).then(|| {
+                format!(
+                    "M has {} entries and the statistics {}; this run needs {m} and {stats}",
+                    s.m.len(),
+                    s.stats.mean.len(),
+                )
+            })
+        })?;
         self.refresh_policy();
         Ok(())
     }

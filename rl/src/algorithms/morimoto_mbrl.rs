@@ -63,7 +63,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::checkpoint::{load_json, save_json};
+use crate::checkpoint::{load_json_checked, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, Mode, Policy, episode_seed, eval_seed, report_evaluation,
 };
@@ -1068,22 +1068,16 @@ impl Learner for MorimotoMbrl {
         save_json(&self.state, &dir.join("morimoto_mbrl.json"))
     }
     fn restore(&mut self, dir: &Path) -> Result<(), RlError> {
-        let path = dir.join("morimoto_mbrl.json");
-        let state: MbrlState = load_json(&path)?;
-        if state.value.weights.len() != self.state.value.weights.len()
-            || state.model.widths != self.state.model.widths
-        {
-            return Err(RlError::Checkpoint {
-                path: path.display().to_string(),
-                message: format!(
-                    "the value network has {} centres and the kernel widths are {:?}; this run has {} and {:?}",
-                    state.value.weights.len(),
-                    state.model.widths,
-                    self.state.value.weights.len(),
-                    self.state.model.widths
-                ),
-            });
-        }
+        let (centres, widths) = (self.state.value.weights.len(), &self.state.model.widths);
+        let state = load_json_checked(&dir.join("morimoto_mbrl.json"), |s: &MbrlState| {
+            (s.value.weights.len() != centres || &s.model.widths != widths).then(|| {
+                format!(
+                    "the value network has {} centres and the kernel widths are {:?}; this run has {centres} and {widths:?}",
+                    s.value.weights.len(),
+                    s.model.widths
+                )
+            })
+        })?;
         self.state = state;
         self.sync_policy();
         Ok(())

@@ -54,7 +54,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::RlError;
-use crate::checkpoint::{load_json, save_json};
+use crate::checkpoint::{load_json_checked, save_json};
 use crate::learner::{
     Clock, Evaluation, Event, Learner, MetricSums, Mode, Policy, episode_seed, eval_seed,
     evaluate_parallel, report_evaluation,
@@ -569,21 +569,16 @@ impl Learner for TedrakeAc {
         save_json(&self.state, &dir.join("tedrake_ac.json"))
     }
     fn restore(&mut self, dir: &Path) -> Result<(), RlError> {
-        let path = dir.join("tedrake_ac.json");
-        let state: TedrakeState = load_json(&path)?;
-        if state.w.len() != self.state.w.len() || state.v.len() != self.state.v.len() {
-            return Err(RlError::Checkpoint {
-                path: path.display().to_string(),
-                message: format!(
-                    "W has {} entries and v {}; this run needs {} and {}",
-                    state.w.len(),
-                    state.v.len(),
-                    self.state.w.len(),
-                    self.state.v.len()
-                ),
-            });
-        }
-        self.state = state;
+        let (w, v) = (self.state.w.len(), self.state.v.len());
+        self.state = load_json_checked(&dir.join("tedrake_ac.json"), |s: &TedrakeState| {
+            (s.w.len() != w || s.v.len() != v).then(|| {
+                format!(
+                    "W has {} entries and v {}; this run needs {w} and {v}",
+                    s.w.len(),
+                    s.v.len()
+                )
+            })
+        })?;
         self.policy.w.clone_from(&self.state.w);
         Ok(())
     }
